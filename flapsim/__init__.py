@@ -1,0 +1,39 @@
+"""flapsim: the indicial-Polhamus aerodynamics of flapping wings, for MuJoCo.
+
+The physics (:mod:`flapsim.aero`, :mod:`flapsim.wing`) imports numpy only;
+the MuJoCo coupling lives in its own module and is imported when asked for.
+"""
+
+from .aero import (
+    COMPONENT_NAMES,
+    AeroConfig,
+    Components,
+    StripKinematics,
+    Suction,
+    TurnDirection,
+    WagnerDirection,
+    WakeState,
+    WingAero,
+    WingLoads,
+)
+from .wing import GeometryError, Planform, ShapeParameters, Wing
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "AeroConfig",
+    "COMPONENT_NAMES",
+    "Components",
+    "GeometryError",
+    "Planform",
+    "ShapeParameters",
+    "StripKinematics",
+    "Suction",
+    "TurnDirection",
+    "WagnerDirection",
+    "WakeState",
+    "Wing",
+    "WingAero",
+    "WingLoads",
+    "__version__",
+]

@@ -1,0 +1,641 @@
+"""The indicial-Polhamus model of one wing: components, wake state, one step at a time.
+
+Usage::
+
+    wing = Wing.from_planform(Planform.drosophila(R=0.25), 20, r_inactive=0.06)
+    aero = WingAero(wing, rho=880.0)
+    state = aero.initial_state()
+    for t in times:
+        kin = StripKinematics.from_angles(wing, theta=..., theta_dot=..., ...)
+        loads = aero.step(state, kin, dt)
+        lift = loads.vertical()          # N, upwards in the stroke frame
+
+Every component is evaluated at every step, so that users can see what each
+effect would be; the switches of :class:`Components` choose which act on the
+wing (enter :meth:`WingLoads.total`) and which feed the wake models (the
+Polhamus switch decides whether the wake sees the Polhamus-modified force,
+paper Section 6.8, like the paper's ``usepolhamus``).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+from ..wing import Wing
+from . import strip as S
+from .indicial import KUSSNER, WAGNER, IndicialCoefficients, IndicialState
+from .wake import SecondaryWake, momentum_downwash
+
+__all__ = [
+    "Components",
+    "WagnerDirection",
+    "AeroConfig",
+    "StripKinematics",
+    "StripLoads",
+    "WingLoads",
+    "WakeState",
+    "WingAero",
+    "COMPONENT_NAMES",
+]
+
+#: Names of the load components, in the paper's build-up order (Section 9).
+COMPONENT_NAMES = (
+    "quasi_steady",
+    "polhamus",
+    "wagner",
+    "kussner",
+    "added_mass_dirichlet",
+    "added_mass_kutta",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class Components:
+    """Which load components act on the wing (all on by default)."""
+
+    quasi_steady: bool = True
+    polhamus: bool = True
+    wagner: bool = True
+    kussner: bool = True
+    added_mass_dirichlet: bool = True
+    added_mass_kutta: bool = True
+
+    @classmethod
+    def only(cls, *names: str) -> "Components":
+        """Switches with exactly ``names`` on."""
+        unknown = set(names) - set(COMPONENT_NAMES)
+        if unknown:
+            raise ValueError(f"unknown component(s) {sorted(unknown)}; known: {', '.join(COMPONENT_NAMES)}")
+        return cls(**{n: (n in names) for n in COMPONENT_NAMES})
+
+    def enabled(self) -> tuple[str, ...]:
+        return tuple(n for n in COMPONENT_NAMES if getattr(self, n))
+
+
+class WagnerDirection(enum.Enum):
+    """Direction of the primary-wake (Wagner) correction (errata A4).
+
+    ``NORMAL`` (default): Duhamel on the strip's normal force, correction normal
+    to the chord (paper Section 6.8).  ``VERTICAL``: Duhamel on the vertical
+    force, correction vertical only (what Sections 9.2 and 10.2 imply the
+    paper's code did: no effect on drag).
+    """
+
+    NORMAL = "normal"
+    VERTICAL = "vertical"
+
+
+def _coeffs(value, table, label) -> IndicialCoefficients:
+    if isinstance(value, IndicialCoefficients):
+        return value
+    try:
+        return table[value]
+    except (KeyError, TypeError):
+        raise ValueError(f"{label}: unknown coefficient set {value!r}; known: {', '.join(table)}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class AeroConfig:
+    """Options of the indicial-Polhamus model; the defaults are the corrected model of the paper.
+
+    Attributes
+    ----------
+    components : Components
+        Which components act on the wing.
+    kutta_fraction : float
+        Fraction of the Kutta-Joukowski added mass kept: 1 by theory, 1/2 the
+        paper's best fit (Fig. 22).  Dimensionless, >= 0.
+    suction : Suction
+        Parallel-force bookkeeping (errata A1), ``EXACT`` by default.
+    turn_direction : TurnDirection
+        Which normal velocity gives T_P (errata A2), ``MIDCHORD`` by default.
+    polhamus_point : float
+        Chordwise point (zeta, semichords from mid-chord, -1 = LE) where the
+        Polhamus normal force acts (errata A10).  Default -0.5, quarter chord.
+    wake_point : float
+        Chordwise point where the Wagner and Küssner corrections act, default
+        -0.5 (quarter chord, errata A10).
+    wagner, kussner : str or IndicialCoefficients
+        Indicial coefficient sets: ``"paper"`` (eqs. 109, 113; default) or
+        ``"rt_jones"`` (data.md section 3), or your own.
+    wagner_direction : WagnerDirection
+    remembered_strokes : int
+        Secondary-wake filaments kept (finished strokes), >= 1.  Default 10.
+    filament_bins : int
+        Point vortices per filament, >= 1.  Default 24.
+    vortex_core : float
+        Core radius of the filament vortices in local semichords, > 0.
+        Default 1.0.
+    downwash : float or None
+        Fixed downwash u_i (m/s, >= 0) that moves the secondary wakes down, or
+        None (default) for momentum theory, eq. (118), from the mean lift of
+        the last cycle (errata A9).
+    swept_area_excludes_root : bool
+        For eq. (118): if True the swept sector excludes the disc inboard of
+        the active span; default False (the sector Phi R^2 / 2, Fig. 42).
+    """
+
+    components: Components = dataclasses.field(default_factory=Components)
+    kutta_fraction: float = 1.0
+    suction: S.Suction = S.Suction.EXACT
+    turn_direction: S.TurnDirection = S.TurnDirection.MIDCHORD
+    polhamus_point: float = -0.5
+    wake_point: float = -0.5
+    wagner: str | IndicialCoefficients = "paper"
+    kussner: str | IndicialCoefficients = "paper"
+    wagner_direction: WagnerDirection = WagnerDirection.NORMAL
+    remembered_strokes: int = 10
+    filament_bins: int = 24
+    vortex_core: float = 1.0
+    downwash: float | None = None
+    swept_area_excludes_root: bool = False
+
+    def __post_init__(self) -> None:
+        def bad(name, why):
+            raise ValueError(f"AeroConfig.{name}: {why}, got {getattr(self, name)!r}")
+
+        if not isinstance(self.components, Components):
+            bad("components", "must be a Components")
+        if not (math.isfinite(self.kutta_fraction) and self.kutta_fraction >= 0.0):
+            bad("kutta_fraction", "must be a finite number >= 0")
+        for name, enum_type in (("suction", S.Suction), ("turn_direction", S.TurnDirection),
+                                ("wagner_direction", WagnerDirection)):
+            if not isinstance(getattr(self, name), enum_type):
+                bad(name, f"must be a {enum_type.__name__}")
+        for name in ("polhamus_point", "wake_point"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and -1.0 <= v <= 1.0):
+                bad(name, "must lie on the chord, -1 <= zeta <= 1")
+        for name in ("remembered_strokes", "filament_bins"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                bad(name, "must be an integer >= 1")
+        if not (math.isfinite(self.vortex_core) and self.vortex_core > 0.0):
+            bad("vortex_core", "must be a positive number of semichords")
+        if self.downwash is not None and not (math.isfinite(self.downwash) and self.downwash >= 0.0):
+            bad("downwash", "must be None (momentum theory) or a finite speed >= 0 m/s")
+        _coeffs(self.wagner, WAGNER, "AeroConfig.wagner")
+        _coeffs(self.kussner, KUSSNER, "AeroConfig.kussner")
+
+
+def _as_strip_array(name: str, value, n: int) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ValueError(f"StripKinematics.{name} must be a scalar or have shape ({n},), got {arr.shape}")
+    return arr
+
+
+@dataclasses.dataclass(frozen=True)
+class StripKinematics:
+    """Kinematics of every strip at one instant; arrays of shape ``(n_strips,)``.
+
+    Attributes
+    ----------
+    u_P, u_N : ndarray
+        Fluid velocity relative to the wing at the hinge, parallel (towards the
+        TE) and normal (towards the upper side), m/s.
+    beta_dot : ndarray
+        Pitch rate, rad/s (positive pitching up).
+    u_N_dot : ndarray
+        Rate of change of u_N in the wing frame, m/s^2 (eq. 62, errata).
+    beta_ddot : ndarray
+        Pitch acceleration, rad/s^2.
+    beta : ndarray
+        Pitch angle of the chord from the stroke plane, rad (paper Fig. 36):
+        0 chord horizontal with the LE towards -theta, pi/2 chord vertical with
+        the LE up.
+    theta : float
+        Stroke (sweep) angle, rad; positive towards the paper's +theta
+        ("backwards", the direction of u_H).
+    psi : float
+        Deviation (plunge) angle, rad, positive downwards (paper's +psi).
+    """
+
+    u_P: np.ndarray
+    u_N: np.ndarray
+    beta_dot: np.ndarray
+    u_N_dot: np.ndarray
+    beta_ddot: np.ndarray
+    beta: np.ndarray
+    theta: float
+    psi: float = 0.0
+
+    @classmethod
+    def from_angles(
+        cls,
+        wing: Wing,
+        *,
+        theta: float,
+        theta_dot: float,
+        theta_ddot: float,
+        beta: float,
+        beta_dot: float,
+        beta_ddot: float,
+        psi: float = 0.0,
+        psi_dot: float = 0.0,
+        psi_ddot: float = 0.0,
+    ) -> "StripKinematics":
+        """Kinematics of a wing with a fixed root in still fluid, from its joint angles.
+
+        Velocities of the fluid relative to the hinge at radius r (eqs.
+        119-122, with the errata's cos psi in 119):
+        ``u_H = -r theta_dot cos psi``, ``u_V = r psi_dot``,
+        ``u_N = u_H sin beta + u_V cos beta``, ``u_P = u_H cos beta - u_V sin beta``,
+        and ``u_N_dot = du_H/dt sin beta + du_V/dt cos beta + beta_dot u_P``
+        (eq. 62 with coefficient 1, errata).
+        """
+        r = wing.r
+        cpsi, spsi = math.cos(psi), math.sin(psi)
+        sb, cb = math.sin(beta), math.cos(beta)
+        u_H = -r * theta_dot * cpsi
+        u_V = r * psi_dot
+        du_H = -r * (theta_ddot * cpsi - theta_dot * psi_dot * spsi)
+        du_V = r * psi_ddot
+        u_N = u_H * sb + u_V * cb
+        u_P = u_H * cb - u_V * sb
+        n = wing.n_strips
+        return cls(
+            u_P=u_P,
+            u_N=u_N,
+            beta_dot=np.full(n, float(beta_dot)),
+            u_N_dot=du_H * sb + du_V * cb + beta_dot * u_P,
+            beta_ddot=np.full(n, float(beta_ddot)),
+            beta=np.full(n, float(beta)),
+            theta=float(theta),
+            psi=float(psi),
+        )
+
+    def validated(self, n: int) -> "StripKinematics":
+        """A copy with every per-strip field as a float array of shape ``(n,)``; raises on bad input."""
+        fields = {}
+        for name in ("u_P", "u_N", "beta_dot", "u_N_dot", "beta_ddot", "beta"):
+            arr = _as_strip_array(name, getattr(self, name), n)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"StripKinematics.{name} contains a non-finite value")
+            fields[name] = arr
+        for name in ("theta", "psi"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise ValueError(f"StripKinematics.{name} must be finite, got {v!r}")
+            fields[name] = v
+        return StripKinematics(**fields)
+
+
+@dataclasses.dataclass(frozen=True)
+class StripLoads:
+    """Loads of one component on every strip, in the wing frame.
+
+    Attributes
+    ----------
+    F_N : ndarray
+        Normal force on each strip, N (towards the wing's upper side).
+    F_P : ndarray
+        Parallel force, N (towards the LE).
+    M : ndarray
+        Pitching moment about the hinge, N m (positive pitching up).
+    zeta : ndarray
+        Chordwise point (semichords, -1 LE, +1 TE) where F_N acts so that it
+        gives M about the hinge; the hinge itself where F_N is zero.
+    """
+
+    F_N: np.ndarray
+    F_P: np.ndarray
+    M: np.ndarray
+    zeta: np.ndarray
+
+    @classmethod
+    def from_forces(cls, F_N, F_P, M, *, b, a) -> "StripLoads":
+        arm = F_N * b
+        safe = np.abs(arm) > 1e-300
+        zeta = np.where(safe, a - M / np.where(safe, arm, 1.0), a)
+        return cls(F_N, F_P, M, zeta)
+
+
+def _add(loads: list[StripLoads], b, a) -> StripLoads:
+    F_N = sum(l.F_N for l in loads)
+    F_P = sum(l.F_P for l in loads)
+    M = sum(l.M for l in loads)
+    return StripLoads.from_forces(F_N, F_P, M, b=b, a=a)
+
+
+@dataclasses.dataclass(frozen=True)
+class WingLoads:
+    """All loads of one wing at one step, with the wake diagnostics.
+
+    Attributes
+    ----------
+    components : dict of str to StripLoads
+        Every component (see :data:`COMPONENT_NAMES`), whether or not it acts.
+    enabled : tuple of str
+        The components that act on the wing.
+    beta : ndarray
+        Pitch angle of each strip, rad, to resolve into the stroke frame.
+    time : float
+        Simulation time of the step, s.
+    downwash : float
+        Current u_i, m/s.
+    w_N : ndarray
+        Normal velocity induced by the secondary wakes at each LE, m/s.
+    s : ndarray
+        Distance travelled since the start of the stroke, semichords.
+    stroke : int
+        Number of stroke reversals so far.
+    reversal : bool
+        True if a stroke reversal happened at this step.
+    """
+
+    components: dict
+    enabled: tuple
+    beta: np.ndarray
+    b: np.ndarray
+    a: np.ndarray
+    time: float
+    downwash: float
+    w_N: np.ndarray
+    s: np.ndarray
+    stroke: int
+    reversal: bool
+
+    def total(self, names=None) -> StripLoads:
+        """Sum of the enabled components (or of ``names``)."""
+        names = self.enabled if names is None else tuple(names)
+        if not names:
+            z = np.zeros_like(self.b)
+            return StripLoads(z, z, z, self.a.copy())
+        return _add([self.components[n] for n in names], self.b, self.a)
+
+    def _resolved(self, name, names):
+        if name is not None:
+            sl = self.components[name]
+        else:
+            sl = self.total(names)
+        sb, cb = np.sin(self.beta), np.cos(self.beta)
+        return sl.F_N * cb + sl.F_P * sb, -sl.F_N * sb + sl.F_P * cb
+
+    def vertical(self, name: str | None = None, names=None) -> float:
+        """Vertical force (paper's F_V, upwards in the stroke frame, eq. 130), N."""
+        return float(np.sum(self._resolved(name, names)[0]))
+
+    def horizontal(self, name: str | None = None, names=None) -> float:
+        """Horizontal force (paper's F_H, towards -theta, eq. 131), N."""
+        return float(np.sum(self._resolved(name, names)[1]))
+
+    def hinge_moment(self, name: str | None = None, names=None) -> float:
+        """Pitching moment about the pitch axis, N m (positive pitching up)."""
+        sl = self.components[name] if name is not None else self.total(names)
+        return float(np.sum(sl.M))
+
+
+class WakeState:
+    """The memory of one wing's aerodynamics: everything that carries from step to step.
+
+    Advance it with :meth:`WingAero.step`.  It can be copied
+    (:meth:`copy`), compared (``==``) and reset (:meth:`reset`).  Its memory
+    is fixed at construction.
+    """
+
+    def __init__(self, n: int, config: AeroConfig):
+        self.wagner = IndicialState(_coeffs(config.wagner, WAGNER, "wagner"), n)
+        self.kussner = IndicialState(_coeffs(config.kussner, KUSSNER, "kussner"), n)
+        self.wake = SecondaryWake(n, config.remembered_strokes, config.filament_bins)
+        self.s = np.zeros(n)
+        self.speed_prev = np.zeros(n)
+        self.gamma_prev = np.zeros(n)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the state before the first step (the next step starts impulsively)."""
+        self.wagner.reset()
+        self.kussner.reset()
+        self.wake.reset()
+        self.s[:] = 0.0
+        self.speed_prev[:] = 0.0
+        self.gamma_prev[:] = 0.0
+        self.steps = 0
+        self.time = 0.0
+        self.direction = 0
+        self.x_ref_prev = 0.0
+        self.t_reversal = 0.0
+        self.strokes = 0
+        self.downwash = 0.0
+        # (lift impulse N s, duration s, min and max stroke angle rad) of the last finished strokes
+        self.history = collections.deque(maxlen=2)
+        self.lift_impulse = 0.0
+        self.theta_min = math.inf
+        self.theta_max = -math.inf
+
+    def copy(self) -> "WakeState":
+        new = WakeState.__new__(WakeState)
+        for k, v in self.__dict__.items():
+            if isinstance(v, np.ndarray):
+                v = v.copy()
+            elif isinstance(v, (IndicialState, SecondaryWake)):
+                v = v.copy()
+            elif isinstance(v, collections.deque):
+                v = collections.deque(v, maxlen=v.maxlen)
+            new.__dict__[k] = v
+        return new
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, WakeState):
+            return NotImplemented
+        for k, v in self.__dict__.items():
+            w = other.__dict__.get(k)
+            if isinstance(v, np.ndarray):
+                if not np.array_equal(v, w):
+                    return False
+            elif v != w:
+                return False
+        return True
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the state arrays (bounded: fixed at construction)."""
+        arrays = [self.s, self.speed_prev, self.gamma_prev, self.wagner.x, self.wagner.u_prev,
+                  self.kussner.x, self.kussner.u_prev]
+        return self.wake.nbytes + sum(a.nbytes for a in arrays)
+
+
+class WingAero:
+    """The indicial-Polhamus aerodynamics of one wing.
+
+    Parameters
+    ----------
+    wing : Wing
+        Geometry and strips.
+    rho : float
+        Fluid density, kg/m^3 (>= 0; 0 gives zero force).
+    config : AeroConfig
+        Model options.
+    """
+
+    def __init__(self, wing: Wing, *, rho: float, config: AeroConfig | None = None):
+        if not isinstance(wing, Wing):
+            raise TypeError(f"wing must be a flapsim.Wing, got {type(wing).__name__}")
+        rho = float(rho)
+        if not (math.isfinite(rho) and rho >= 0.0):
+            raise ValueError(f"fluid density rho must be a finite number >= 0 kg/m^3, got {rho!r}")
+        self.wing = wing
+        self.rho = rho
+        self.config = AeroConfig() if config is None else config
+        if not isinstance(self.config, AeroConfig):
+            raise TypeError(f"config must be an AeroConfig, got {type(self.config).__name__}")
+        self._b = wing.b
+        self._a = wing.a
+        self._ref = int(np.argmax(wing.b))  # max-chord strip: reversal detection (Section 5.5)
+        self._delta = self.config.vortex_core * wing.b
+
+    def initial_state(self) -> WakeState:
+        return WakeState(self.wing.n_strips, self.config)
+
+    # -- the wakeless normal force that the wake models work on -------------
+    def _wake_input(self, u_P, u_N, beta_dot, beta):
+        """Normal force per unit span seen by the wake models: quasi-steady (+ Polhamus), N/m."""
+        b, a, rho, cfg = self._b, self._a, self.rho, self.config
+        F = 2.0 * math.pi * rho * b * u_P * (u_N + b * beta_dot * (0.5 - a))  # eq. (23)
+        F_P = None
+        if cfg.components.polhamus:
+            F_NP, F_PP, _ = S.polhamus(u_N=u_N, beta_dot=beta_dot, b=b, a=a, phi=self.wing.phi, rho=rho,
+                                       suction=cfg.suction, turn=cfg.turn_direction, zeta=cfg.polhamus_point)
+            F = F + F_NP
+            F_P = F_PP
+        if cfg.wagner_direction is WagnerDirection.VERTICAL:
+            # vertical force of the quasi-steady (+ Polhamus) loads, eq. (130)
+            F_PQ = S.leading_edge_suction(u_N=u_N, beta_dot=beta_dot, b=b, a=a, rho=rho, suction=cfg.suction)
+            par = F_PQ if F_P is None else F_PQ + F_P
+            return F * np.cos(beta) + par * np.sin(beta)
+        return F
+
+    def _directed(self, y, beta):
+        """Per-unit-span (F_N, F_P) of a wake correction ``y`` in the configured direction."""
+        if self.config.wagner_direction is WagnerDirection.VERTICAL:
+            return y * np.cos(beta), y * np.sin(beta)  # eqs. (132)-(133) with F_H = 0
+        return y, np.zeros_like(y)
+
+    def step(self, state: WakeState, kin: StripKinematics, dt: float) -> WingLoads:
+        """Loads at the end of a step of ``dt`` seconds with kinematics ``kin``; advances ``state``.
+
+        The first step after :meth:`WakeState.reset` starts impulsively (its
+        ``dt`` only sets the time).
+        """
+        n = self.wing.n_strips
+        kin = kin.validated(n)
+        dt = float(dt)
+        if not (math.isfinite(dt) and dt >= 0.0):
+            raise ValueError(f"time step dt must be a finite number >= 0 s, got {dt!r}")
+        cfg, rho = self.config, self.rho
+        b, a, dr, r = self._b, self._a, self.wing.dr, self.wing.r
+        u_P, u_N, bd, beta = kin.u_P, kin.u_N, kin.beta_dot, kin.beta
+        first = state.steps == 0
+        time = state.time + (0.0 if first else dt)
+
+        # ---- geometry in the unrolled stroke plane (wake module docstring) --
+        cb, sb = np.cos(beta), np.sin(beta)
+        x_h = r * kin.theta
+        z_h = -r * math.sin(kin.psi)
+        x_te = x_h + b * (1.0 - a) * cb
+        z_te = z_h - b * (1.0 - a) * sb
+        x_le = x_h - b * (1.0 + a) * cb
+        z_le = z_h + b * (1.0 + a) * sb
+
+        # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6)
+        reversal = False
+        if not first:
+            dx = x_te[self._ref] - state.x_ref_prev
+            d = 0 if abs(dx) <= 1e-12 * self.wing.R else (1 if dx > 0.0 else -1)
+            if d and state.direction and d != state.direction:
+                reversal = True
+                self._finish_stroke(state, time)
+            if d:
+                state.direction = d
+        state.x_ref_prev = float(x_te[self._ref])
+
+        # ---- per-strip wakeless components (per unit span) -------------------
+        qs = S.quasi_steady(u_P=u_P, u_N=u_N, beta_dot=bd, b=b, a=a, rho=rho, suction=cfg.suction)
+        pol = S.polhamus(u_N=u_N, beta_dot=bd, b=b, a=a, phi=self.wing.phi, rho=rho, suction=cfg.suction,
+                         turn=cfg.turn_direction, zeta=cfg.polhamus_point)
+        amd = S.added_mass_dirichlet(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
+                                     b=b, a=a, rho=rho, suction=cfg.suction)
+        amk = S.added_mass_kutta(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
+                                 b=b, a=a, rho=rho)
+
+        # ---- distance travelled in semichords (errata A5), trapezoidal --------
+        speed = np.hypot(u_P, u_N)
+        ds = np.zeros(n) if first else 0.5 * (speed + state.speed_prev) * dt / b
+        state.s += ds
+        state.speed_prev[:] = speed
+
+        # ---- primary wake: Wagner, Duhamel recursively (Sections 6.2, 6.6) ---
+        y_w = state.wagner.advance(self._wake_input(u_P, u_N, bd, beta), ds)
+
+        # ---- shed vorticity of this step into the stroke's filament ------------
+        gamma = 2.0 * math.pi * b * (u_N + b * bd * (0.5 - a))  # paper's bound circulation, eqs. (19)-(20)
+        state.wake.shed(x_te, z_te, gamma - state.gamma_prev)
+        state.gamma_prev[:] = gamma
+
+        # ---- secondary wakes: Loewy sum at the LE, through Küssner (A7, A8) ---
+        w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)
+        w_N = w_x * sb + w_z * cb  # eq. (121) for the induced velocity
+        dF_K = self._wake_input(u_P, u_N + w_N, bd, beta) - self._wake_input(u_P, u_N, bd, beta)
+        y_k = dF_K + state.kussner.advance(dF_K, ds)  # full psi'_K Duhamel (errata A7)
+
+        # ---- assemble: per unit span -> per strip ------------------------------
+        zw = cfg.wake_point
+        wN, wP = self._directed(y_w, beta)
+        kN, kP = self._directed(y_k, beta)
+        kf = cfg.kutta_fraction
+        raw = {
+            "quasi_steady": qs,
+            "polhamus": pol,
+            "wagner": (wN, wP, S.point_force_moment(wN, b=b, a=a, zeta=zw)),
+            "kussner": (kN, kP, S.point_force_moment(kN, b=b, a=a, zeta=zw)),
+            "added_mass_dirichlet": amd,
+            "added_mass_kutta": (kf * amk[0], kf * amk[1], kf * amk[2]),
+        }
+        comps = {name: StripLoads.from_forces(F_N * dr, F_P * dr, M * dr, b=b, a=a)
+                 for name, (F_N, F_P, M) in raw.items()}
+        loads = WingLoads(
+            components=comps, enabled=cfg.components.enabled(), beta=beta, b=b, a=a, time=time,
+            downwash=state.downwash, w_N=w_N, s=state.s.copy(), stroke=state.strokes, reversal=reversal,
+        )
+
+        # ---- bookkeeping for the momentum downwash ----------------------------
+        if not first:
+            state.lift_impulse += loads.vertical() * dt
+        state.theta_min = min(state.theta_min, kin.theta)
+        state.theta_max = max(state.theta_max, kin.theta)
+        state.steps += 1
+        state.time = time
+        return loads
+
+    def _finish_stroke(self, state: WakeState, time: float) -> None:
+        """Stroke reversal: update u_i, drop the filaments, restart the indicial states."""
+        cfg = self.config
+        duration = time - state.t_reversal
+        state.history.append((state.lift_impulse, duration, state.theta_min, state.theta_max))
+        if cfg.downwash is not None:
+            state.downwash = float(cfg.downwash)
+        else:
+            impulse = sum(h[0] for h in state.history)
+            span = sum(h[1] for h in state.history)
+            amplitude = max(h[3] for h in state.history) - min(h[2] for h in state.history)
+            R = self.wing.R
+            r_in = self.wing.r_active if cfg.swept_area_excludes_root else 0.0
+            area = 0.5 * amplitude * (R * R - r_in * r_in)
+            state.downwash = momentum_downwash(impulse / span if span > 0 else 0.0, self.rho, area)
+        state.wake.finish_stroke(state.downwash * duration)  # drop u_i T/2
+        state.wagner.restart()
+        state.kussner.restart()
+        state.s[:] = 0.0
+        state.strokes += 1
+        state.t_reversal = time
+        state.lift_impulse = 0.0
+        state.theta_min = math.inf
+        state.theta_max = -math.inf

@@ -1,0 +1,323 @@
+"""The whole wing model over time: sums, symmetries, conservation, reversal and memory."""
+
+import math
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from flapsim import (
+    COMPONENT_NAMES,
+    AeroConfig,
+    Components,
+    Planform,
+    StripKinematics,
+    Suction,
+    Wing,
+    WingAero,
+)
+from flapsim.aero.indicial import KUSSNER, WAGNER
+
+WING = Wing.from_planform(Planform.drosophila(R=0.25), 12, r_inactive=0.06)
+F = 0.168  # Hz, Robofly (data.md section 1)
+OMEGA = 2 * math.pi * F
+PHI = math.radians(70)
+
+
+def harmonic(t, sign=1.0, pitch=math.radians(40)):
+    """Smooth hover-like kinematics: harmonic stroke, pitch leading it by a quarter cycle."""
+    th = -PHI * math.sin(OMEGA * t)
+    thd = -PHI * OMEGA * math.cos(OMEGA * t)
+    thdd = PHI * OMEGA**2 * math.sin(OMEGA * t)
+    be = math.pi / 2 - pitch * math.cos(OMEGA * t)
+    bed = pitch * OMEGA * math.sin(OMEGA * t)
+    bedd = pitch * OMEGA**2 * math.cos(OMEGA * t)
+    if sign < 0:  # mirror image through the vertical plane at mid-stroke
+        th, thd, thdd, be, bed, bedd = -th, -thd, -thdd, math.pi - be, -bed, -bedd
+    return dict(theta=th, theta_dot=thd, theta_ddot=thdd, beta=be, beta_dot=bed, beta_ddot=bedd)
+
+
+def run(aero, n_steps, dt, sign=1.0, state=None):
+    state = aero.initial_state() if state is None else state
+    out = []
+    for i in range(n_steps):
+        kin = StripKinematics.from_angles(aero.wing, **harmonic(i * dt, sign))
+        out.append(aero.step(state, kin, dt))
+    return state, out
+
+
+def test_components_add_up_to_the_total():
+    aero = WingAero(WING, rho=880.0)
+    _, loads = run(aero, 700, 1 / F / 300)
+    for L in loads[::50]:
+        tot = L.total()
+        for field in ("F_N", "F_P", "M"):
+            np.testing.assert_allclose(getattr(tot, field), sum(getattr(L.components[n], field) for n in COMPONENT_NAMES),
+                                       rtol=1e-13, atol=1e-15)
+        assert L.vertical() == pytest.approx(sum(L.vertical(n) for n in COMPONENT_NAMES), rel=1e-12, abs=1e-15)
+        assert L.horizontal() == pytest.approx(sum(L.horizontal(n) for n in COMPONENT_NAMES), rel=1e-12, abs=1e-15)
+        # the chordwise point reproduces the moment
+        q = L.components["quasi_steady"]
+        np.testing.assert_allclose(q.F_N * WING.b * (WING.a - q.zeta), q.M, rtol=1e-9, atol=1e-15)
+
+
+def test_switches_choose_what_acts():
+    cfg = AeroConfig(components=Components.only("quasi_steady", "polhamus"))
+    _, loads = run(WingAero(WING, rho=880.0, config=cfg), 200, 0.02)
+    L = loads[-1]
+    assert L.enabled == ("quasi_steady", "polhamus")
+    assert L.vertical() == pytest.approx(L.vertical("quasi_steady") + L.vertical("polhamus"))
+    with pytest.raises(ValueError, match="unknown component"):
+        Components.only("quasi_steady", "viscous")
+
+
+def test_zero_density_gives_zero_force():
+    _, loads = run(WingAero(WING, rho=0.0), 1000, 1 / F / 300)
+    for L in loads[::37]:
+        for n in COMPONENT_NAMES:
+            c = L.components[n]
+            assert not np.any(c.F_N) and not np.any(c.F_P) and not np.any(c.M), n
+
+
+def test_mirrored_kinematics_give_mirrored_forces_including_the_wake():
+    """Mirror through the vertical plane: lift equal, horizontal force and hinge moment opposite."""
+    aero = WingAero(WING, rho=880.0)
+    dt = 1 / F / 300
+    st_a, la = run(aero, 1300, dt, +1.0)
+    st_b, lb = run(aero, 1300, dt, -1.0)
+    assert st_a.strokes == st_b.strokes >= 7
+    for A, B in zip(la[::13], lb[::13]):
+        for n in COMPONENT_NAMES:
+            scale = 1e-10 * (1 + abs(A.vertical(n)) + abs(A.horizontal(n)))
+            assert B.vertical(n) == pytest.approx(A.vertical(n), abs=scale), n
+            assert B.horizontal(n) == pytest.approx(-A.horizontal(n), abs=scale), n
+            assert B.hinge_moment(n) == pytest.approx(-A.hinge_moment(n), abs=scale), n
+
+
+def test_wing_at_rest_in_a_stream_equals_wing_moving_through_still_air():
+    """Before any reversal every input is relative: same loads whether the wing or the fluid moves.
+
+    (After a reversal they must differ: a wing at rest never reverses, and the
+    model ties its wake to stroke reversals, paper Section 6.6.  A wing at rest
+    that pitches would count the to-and-fro of its trailing edge as strokes,
+    so the pitch is held here.)
+    """
+    aero = WingAero(WING, rho=1.2)
+    s_move, s_rest = aero.initial_state(), aero.initial_state()
+    dt, U = 0.01, 2.0
+    for i in range(300):
+        t = i * dt
+        speed = U * (1 + 0.3 * math.sin(3 * t))
+        acc = U * 0.9 * math.cos(3 * t)
+        beta = 0.8  # a pitching wing at rest would move its TE back and forth: "reversals" (errata A6)
+        kw = dict(u_P=np.full(WING.n_strips, speed * math.cos(beta)), u_N=np.full(WING.n_strips, speed * math.sin(beta)),
+                  beta_dot=np.zeros(WING.n_strips), u_N_dot=np.full(WING.n_strips, acc * math.sin(beta)),
+                  beta_ddot=np.zeros(WING.n_strips), beta=np.full(WING.n_strips, beta))
+        x_moved = -(U * t + U * 0.1 * (1 - math.cos(3 * t)))  # the wing's own path, forwards
+        Lm = aero.step(s_move, StripKinematics(**kw, theta=x_moved / WING.R), dt)
+        Lr = aero.step(s_rest, StripKinematics(**kw, theta=0.0), dt)
+        for n in COMPONENT_NAMES:
+            np.testing.assert_array_equal(Lm.components[n].F_N, Lr.components[n].F_N)
+            np.testing.assert_array_equal(Lm.components[n].M, Lr.components[n].M)
+    assert s_move.strokes == s_rest.strokes == 0
+
+
+def test_first_stroke_starts_impulsively_and_has_no_secondary_wake():
+    aero = WingAero(WING, rho=880.0)
+    st = aero.initial_state()
+    L0 = aero.step(st, StripKinematics.from_angles(WING, **harmonic(0.3)), 0.02)
+    qs = L0.components["quasi_steady"].F_N + L0.components["polhamus"].F_N
+    np.testing.assert_allclose(L0.components["wagner"].F_N, -0.5 * qs, rtol=1e-12)  # psi_W(0) = -1/2
+    dt = 1 / F / 300
+    _, loads = run(aero, 400, dt)
+    first = [L for L in loads if L.stroke == 0]
+    assert len(first) > 50  # the run starts at mid-stroke: a quarter cycle
+    assert all(not np.any(L.components["kussner"].F_N) for L in first)
+    later = [L for L in loads if L.stroke >= 1]
+    assert any(np.any(L.components["kussner"].F_N) for L in later)
+
+
+def test_reversal_resets_the_wake_state():
+    """At reversal: s restarts, and the Wagner state carries only the change across it (Section 6.6)."""
+    aero = WingAero(WING, rho=880.0)
+    dt = 1 / F / 300
+    st = aero.initial_state()
+    prev_input = None
+    for i in range(400):
+        kin = StripKinematics.from_angles(WING, **harmonic(i * dt))
+        before = st.copy()
+        L = aero.step(st, kin, dt)
+        if L.reversal:
+            assert L.stroke == 1
+            # s holds only this step's distance
+            ds = 0.5 * (np.hypot(kin.u_P, kin.u_N) + before.speed_prev) * dt / WING.b
+            np.testing.assert_allclose(L.s, ds, rtol=1e-12)
+            # Wagner: restarted, then fed only this step's change of input
+            du = st.wagner.u_prev - before.wagner.u_prev
+            A, b = np.array(WAGNER["paper"].A), np.array(WAGNER["paper"].b)
+            z = np.multiply.outer(ds, b)
+            expect = -(du[:, None] * A * (-np.expm1(-z) / z)).sum(axis=1)
+            np.testing.assert_allclose(L.components["wagner"].F_N, expect * WING.dr, rtol=1e-10, atol=1e-14)
+            assert st.wake.count == 1
+            break
+    else:
+        pytest.fail("no reversal detected in 400 steps")
+
+
+def test_secondary_wake_drops_by_the_downwash_each_reversal():
+    aero = WingAero(WING, rho=880.0, config=AeroConfig(downwash=0.01))
+    dt = 1 / F / 200
+    st, loads = run(aero, 601, dt)
+    assert st.strokes == 6 and st.wake.count == 6
+    z = np.sort(st.wake.z[: st.wake.count, 0, -1])  # filament heights at the tip strip
+    T_half = 0.5 / F
+    steps = np.diff(z)[1:]  # the first stroke started at mid-stroke: its drop is shorter
+    np.testing.assert_allclose(steps, 0.01 * T_half, rtol=0.02)  # one drop u_i T/2 between strokes
+    assert z[-1] < -0.009 * T_half  # even the newest is one drop below
+
+
+def test_momentum_downwash_from_the_mean_lift():
+    aero = WingAero(WING, rho=880.0)
+    dt = 1 / F / 300
+    st, loads = run(aero, 1000, dt)
+    # reproduce eq. (118) from the last two strokes' mean lift and swept angle
+    rev = [i for i, L in enumerate(loads) if L.reversal]
+    i0, i1 = rev[-3], rev[-1]
+    lift = np.mean([loads[i].vertical() for i in range(i0, i1)])
+    ths = [harmonic(i * dt)["theta"] for i in range(i0, i1 + 1)]
+    area = 0.5 * (max(ths) - min(ths)) * WING.R**2
+    expect = math.sqrt(lift / (2 * 880.0 * area))
+    assert loads[i1].downwash == pytest.approx(expect, rel=0.02)
+
+
+def test_added_mass_integrates_to_zero_over_a_closed_cycle():
+    """Paper Section 4.9: F_VA and F_HA are time derivatives of a periodic impulse.
+
+    With the paper's bookkeeping the Dirichlet part carries Sedov's F_PAD; with
+    the exact bookkeeping that part is inside the quasi-steady suction, so the
+    check uses Suction.PAPER for the Dirichlet part.
+    """
+    aero = WingAero(WING, rho=880.0, config=AeroConfig(suction=Suction.PAPER))
+    n = 4000
+    T = 1 / F
+    dt = T / n
+    st = aero.initial_state()
+    V = {k: [] for k in ("added_mass_dirichlet", "added_mass_kutta")}
+    H = {k: [] for k in V}
+    for i in range(n + 1):
+        L = aero.step(st, StripKinematics.from_angles(WING, **harmonic(i * dt)), dt)
+        for k in V:
+            V[k].append(L.vertical(k))
+            H[k].append(L.horizontal(k))
+    for k in V:
+        v, h = np.array(V[k]), np.array(H[k])
+        peak = max(np.abs(v).max(), np.abs(h).max())
+        assert abs(np.trapezoid(v, dx=dt)) < 1e-6 * peak * T, k
+        assert abs(np.trapezoid(h, dx=dt)) < 1e-6 * peak * T, k
+
+
+def test_kussner_component_follows_the_gust_through_the_kussner_function(monkeypatch):
+    """Replace the filament velocity by a sharp-edged gust entered at a known step."""
+    aero = WingAero(WING, rho=1.2, config=AeroConfig(components=Components.only("quasi_steady", "kussner")))
+    st = aero.initial_state()
+    U, w, dt = 3.0, 0.2, 0.002
+    on = {"flag": False}
+
+    def gust(x, z, delta):
+        g = np.full(WING.n_strips, w if on["flag"] else 0.0)
+        return np.zeros(WING.n_strips), g / math.cos(0.0 + 0.4)  # vertical gust, normal part w at beta = 0.4
+
+    monkeypatch.setattr(st.wake, "velocity_at", gust)
+    beta = 0.4
+    A, b = np.array(KUSSNER["paper"].A), np.array(KUSSNER["paper"].b)
+    ds = U * dt / WING.b  # semichords per step
+    for i in range(400):
+        on["flag"] = i >= 50
+        kin = StripKinematics(u_P=np.full(WING.n_strips, U * math.cos(beta)), u_N=np.full(WING.n_strips, U * math.sin(beta)),
+                              beta_dot=np.zeros(WING.n_strips), u_N_dot=np.zeros(WING.n_strips),
+                              beta_ddot=np.zeros(WING.n_strips), beta=np.full(WING.n_strips, beta), theta=-U * i * dt / WING.R)
+        L = aero.step(st, kin, dt)
+        if i >= 50:
+            # The model takes its inputs as linear in s over a step: the gust ramps in over
+            # step 49 -> 50.  Duhamel of that ramp with psi'_K, in closed form:
+            s = (i - 49) * ds[:, None]
+            ramp = 1.0 - ((np.exp(-b * (s - ds[:, None])) - np.exp(-b * s)) / (b * ds[:, None]) * A).sum(axis=1)
+            dF = 2 * math.pi * 1.2 * WING.b * U * math.cos(beta) * w * WING.dr  # eq. (23) with u_N + w
+            np.testing.assert_allclose(L.components["kussner"].F_N, dF * ramp, rtol=1e-9, atol=1e-15)
+            if i == 399:
+                np.testing.assert_allclose(ramp, KUSSNER["paper"].value(s[:, 0] - 0.5 * ds), rtol=1e-3)
+        else:
+            assert not np.any(L.components["kussner"].F_N)
+
+
+def test_state_can_be_copied_compared_and_reset():
+    aero = WingAero(WING, rho=880.0)
+    dt = 1 / F / 300
+    st, _ = run(aero, 500, dt)
+    snap = st.copy()
+    assert snap == st
+    kin = StripKinematics.from_angles(WING, **harmonic(500 * dt))
+    La = aero.step(st, kin, dt)
+    assert snap != st
+    Lb = aero.step(snap, kin, dt)
+    assert snap == st
+    np.testing.assert_array_equal(La.total().F_N, Lb.total().F_N)
+    st.reset()
+    assert st == aero.initial_state()
+
+
+def test_memory_does_not_grow_over_ten_thousand_strokes():
+    wing = Wing.from_planform(Planform.rectangle(R=0.1, chord=0.03, r_root=0.02), 2)
+    aero = WingAero(wing, rho=1.2, config=AeroConfig(remembered_strokes=4, filament_bins=4))
+    st = aero.initial_state()
+    nbytes = st.nbytes
+    steps_per_stroke = 4
+    w = math.pi / steps_per_stroke
+    thetas = np.cos(w * np.arange(10_000 * steps_per_stroke + 3))
+    kins = [StripKinematics.from_angles(wing, theta=float(th), theta_dot=0.0, theta_ddot=0.0, beta=1.0,
+                                        beta_dot=0.0, beta_ddot=0.0) for th in thetas[:2 * steps_per_stroke]]
+    tracemalloc.start()
+    peaks = []
+    for i, _ in enumerate(thetas):
+        kin = kins[i % (2 * steps_per_stroke)]
+        aero.step(st, kin, 0.01)
+        if i in (2_000, 39_999):
+            peaks.append(tracemalloc.get_traced_memory()[0])
+    tracemalloc.stop()
+    assert st.strokes >= 9_999
+    assert st.nbytes == nbytes
+    assert peaks[1] - peaks[0] < 50_000  # bytes: no growth with the number of strokes
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(kutta_fraction=-1.0), "kutta_fraction"),
+        (dict(polhamus_point=-2.0), "polhamus_point"),
+        (dict(remembered_strokes=0), "remembered_strokes"),
+        (dict(vortex_core=0.0), "vortex_core"),
+        (dict(downwash=float("nan")), "downwash"),
+        (dict(wagner="unknown"), "wagner"),
+        (dict(suction="exact"), "suction"),
+    ],
+)
+def test_bad_configuration_is_rejected(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        AeroConfig(**kwargs)
+
+
+def test_bad_inputs_are_rejected():
+    with pytest.raises(ValueError, match="density"):
+        WingAero(WING, rho=-1.0)
+    aero = WingAero(WING, rho=1.0)
+    st = aero.initial_state()
+    kin = StripKinematics.from_angles(WING, **harmonic(0.1))
+    with pytest.raises(ValueError, match="dt"):
+        aero.step(st, kin, -0.1)
+    bad = StripKinematics(**{**kin.__dict__, "u_N": np.full(WING.n_strips, np.nan)})
+    with pytest.raises(ValueError, match="u_N contains a non-finite"):
+        aero.step(st, bad, 0.01)
+    bad = StripKinematics(**{**kin.__dict__, "u_P": np.zeros(3)})
+    with pytest.raises(ValueError, match=r"u_P must be a scalar or have shape \(12,\)"):
+        aero.step(st, bad, 0.01)
+    assert st.steps == 0  # nothing advanced
