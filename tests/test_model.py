@@ -228,6 +228,7 @@ def test_kussner_component_follows_the_gust_through_the_kussner_function(monkeyp
         return np.zeros(WING.n_strips), g / math.cos(0.0 + 0.4)  # vertical gust, normal part w at beta = 0.4
 
     monkeypatch.setattr(st.wake, "velocity_at", gust)
+    st.wake.count = 1  # as if a filament were there, so that the model asks for its velocity
     beta = 0.4
     A, b = np.array(KUSSNER["paper"].A), np.array(KUSSNER["paper"].b)
     ds = U * dt / WING.b  # semichords per step
@@ -267,26 +268,26 @@ def test_state_can_be_copied_compared_and_reset():
 
 
 def test_memory_does_not_grow_over_ten_thousand_strokes():
+    """10,000 strokes at 2 steps each; Python allocations traced over the last 2,000."""
     wing = Wing.from_planform(Planform.rectangle(R=0.1, chord=0.03, r_root=0.02), 2)
     aero = WingAero(wing, rho=1.2, config=AeroConfig(remembered_strokes=4, filament_bins=4))
     st = aero.initial_state()
     nbytes = st.nbytes
-    steps_per_stroke = 4
-    w = math.pi / steps_per_stroke
-    thetas = np.cos(w * np.arange(10_000 * steps_per_stroke + 3))
-    kins = [StripKinematics.from_angles(wing, theta=float(th), theta_dot=0.0, theta_ddot=0.0, beta=1.0,
-                                        beta_dot=0.0, beta_ddot=0.0) for th in thetas[:2 * steps_per_stroke]]
+    kins = [StripKinematics.from_angles(wing, theta=th, theta_dot=0.0, theta_ddot=0.0, beta=1.0,
+                                        beta_dot=0.0, beta_ddot=0.0) for th in (1.0, 0.0, -1.0, 0.0)]
+    n_steps = 20_002
+    for i in range(16_000):
+        aero.step(st, kins[i % 4], 0.01)
     tracemalloc.start()
-    peaks = []
-    for i, _ in enumerate(thetas):
-        kin = kins[i % (2 * steps_per_stroke)]
-        aero.step(st, kin, 0.01)
-        if i in (2_000, 39_999):
-            peaks.append(tracemalloc.get_traced_memory()[0])
+    before = tracemalloc.get_traced_memory()[0]
+    for i in range(16_000, n_steps):
+        aero.step(st, kins[i % 4], 0.01)
+    after = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
-    assert st.strokes >= 9_999
+    assert st.strokes == 10_000
+    assert st.wake.count == 4
     assert st.nbytes == nbytes
-    assert peaks[1] - peaks[0] < 50_000  # bytes: no growth with the number of strokes
+    assert after - before < 20_000  # bytes: nothing accumulates with the strokes
 
 
 @pytest.mark.parametrize(
@@ -321,3 +322,25 @@ def test_bad_inputs_are_rejected():
     with pytest.raises(ValueError, match=r"u_P must be a scalar or have shape \(12,\)"):
         aero.step(st, bad, 0.01)
     assert st.steps == 0  # nothing advanced
+
+
+def test_kelvin_and_the_sign_of_the_returning_wake():
+    """Shed circulation balances the bound circulation (Kelvin), and the returning wakes of a
+    hovering wing reduce its lift on average, as the paper finds (Section 9.1, Fig. 14)."""
+    aero = WingAero(WING, rho=880.0)
+    dt = 1 / F / 300
+    st = aero.initial_state()
+    kussner_lift = []
+    for i in range(1400):
+        L = aero.step(st, StripKinematics.from_angles(WING, **harmonic(i * dt)), dt)
+        if L.stroke == 1 and L.reversal:
+            # the first filament holds all circulation shed in stroke 1: -(bound, counter-clockwise)
+            np.testing.assert_allclose(st.wake.gamma[0].sum(axis=0), before_gamma, rtol=1e-9)
+        before_gamma = st.gamma_prev.copy()
+        if L.stroke >= 3:
+            kussner_lift.append(L.vertical("kussner"))
+    assert np.mean(kussner_lift) < 0.0
+    # Kelvin: everything shed so far (filaments + this stroke) equals the bound circulation now
+    assert st.wake.count < aero.config.remembered_strokes  # nothing forgotten yet
+    shed = st.wake.gamma[: st.wake.count].sum(axis=(0, 1)) + st.wake._bg[: st.wake._len].sum(axis=0)
+    np.testing.assert_allclose(shed, st.gamma_prev, rtol=1e-9, atol=1e-12)

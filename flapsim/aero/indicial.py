@@ -78,12 +78,6 @@ KUSSNER = {
 }
 
 
-def _phi1(z: np.ndarray) -> np.ndarray:
-    """(1 - e^{-z})/z, equal to 1 at z = 0, without cancellation for small z."""
-    out = np.ones_like(z)
-    nz = z > 1e-12
-    out[nz] = -np.expm1(-z[nz]) / z[nz]
-    return out
 
 
 class IndicialState:
@@ -139,8 +133,11 @@ class IndicialState:
     def propose(self, u: np.ndarray, ds: np.ndarray) -> np.ndarray:
         """States after advancing by ``ds`` semichords to input ``u``, without committing."""
         z = np.multiply.outer(ds, self._b)  # (n, k)
+        em = np.expm1(-z)  # e^{-z} - 1, accurate for small z
+        # (1 - e^{-z})/z, equal to 1 at z = 0
+        phi = np.divide(-em, z, out=np.ones_like(z), where=z > 1e-300)
         du = u - self.u_prev
-        return self.x * np.exp(-z) + (du[:, None] * self._A[None, :]) * _phi1(z)
+        return self.x * (1.0 + em) + np.multiply.outer(du, self._A) * phi
 
     def commit(self, x_new: np.ndarray, u: np.ndarray) -> None:
         self.x[...] = x_new

@@ -272,25 +272,31 @@ class StripKinematics:
             psi=float(psi),
         )
 
+    _STRIP_FIELDS = ("u_P", "u_N", "beta_dot", "u_N_dot", "beta_ddot", "beta")
+
     def validated(self, n: int) -> "StripKinematics":
-        """A copy with every per-strip field as a float array of shape ``(n,)``; raises on bad input."""
-        fields = {}
-        for name in ("u_P", "u_N", "beta_dot", "u_N_dot", "beta_ddot", "beta"):
-            arr = _as_strip_array(name, getattr(self, name), n)
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"StripKinematics.{name} contains a non-finite value")
-            fields[name] = arr
-        for name in ("theta", "psi"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v):
-                raise ValueError(f"StripKinematics.{name} must be finite, got {v!r}")
-            fields[name] = v
-        return StripKinematics(**fields)
+        """This kinematics with every per-strip field a float array of shape ``(n,)``; raises on bad input.
+
+        Returns ``self`` when nothing needs converting (the common case).
+        """
+        fields = None
+        for name in self._STRIP_FIELDS:
+            v = getattr(self, name)
+            if not (type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (n,)):
+                fields = fields or {f: getattr(self, f) for f in self._STRIP_FIELDS}
+                fields[name] = _as_strip_array(name, v, n)
+        kin = self if fields is None else StripKinematics(**fields, theta=self.theta, psi=self.psi)
+        # One reduction: any NaN or inf in any field makes the sum non-finite.
+        total = kin.u_P + kin.u_N + kin.beta_dot + kin.u_N_dot + kin.beta_ddot + kin.beta
+        if not (np.isfinite(total).all() and math.isfinite(kin.theta) and math.isfinite(kin.psi)):
+            for name in self._STRIP_FIELDS + ("theta", "psi"):
+                if not np.all(np.isfinite(getattr(kin, name))):
+                    raise ValueError(f"StripKinematics.{name} contains a non-finite value")
+        return kin
 
 
-@dataclasses.dataclass(frozen=True)
 class StripLoads:
-    """Loads of one component on every strip, in the wing frame.
+    """Loads of one component on every strip, in the wing frame (views into :class:`WingLoads`).
 
     Attributes
     ----------
@@ -305,34 +311,32 @@ class StripLoads:
         gives M about the hinge; the hinge itself where F_N is zero.
     """
 
-    F_N: np.ndarray
-    F_P: np.ndarray
-    M: np.ndarray
-    zeta: np.ndarray
+    __slots__ = ("F_N", "F_P", "M", "_b", "_a")
 
-    @classmethod
-    def from_forces(cls, F_N, F_P, M, *, b, a) -> "StripLoads":
-        arm = F_N * b
+    def __init__(self, F_N, F_P, M, *, b, a):
+        self.F_N, self.F_P, self.M = F_N, F_P, M
+        self._b, self._a = b, a
+
+    @property
+    def zeta(self) -> np.ndarray:
+        arm = self.F_N * self._b
         safe = np.abs(arm) > 1e-300
-        zeta = np.where(safe, a - M / np.where(safe, arm, 1.0), a)
-        return cls(F_N, F_P, M, zeta)
+        return np.where(safe, self._a - self.M / np.where(safe, arm, 1.0), self._a)
+
+    def __repr__(self) -> str:
+        return f"StripLoads(F_N={self.F_N!r}, F_P={self.F_P!r}, M={self.M!r})"
 
 
-def _add(loads: list[StripLoads], b, a) -> StripLoads:
-    F_N = sum(l.F_N for l in loads)
-    F_P = sum(l.F_P for l in loads)
-    M = sum(l.M for l in loads)
-    return StripLoads.from_forces(F_N, F_P, M, b=b, a=a)
-
-
-@dataclasses.dataclass(frozen=True)
 class WingLoads:
     """All loads of one wing at one step, with the wake diagnostics.
 
     Attributes
     ----------
+    array : ndarray, shape (n_components, 3, n_strips)
+        Per component (in :data:`COMPONENT_NAMES` order) the normal force (N),
+        parallel force (N) and hinge moment (N m) of every strip.
     components : dict of str to StripLoads
-        Every component (see :data:`COMPONENT_NAMES`), whether or not it acts.
+        The same, by name: every component, whether or not it acts.
     enabled : tuple of str
         The components that act on the wing.
     beta : ndarray
@@ -351,33 +355,35 @@ class WingLoads:
         True if a stroke reversal happened at this step.
     """
 
-    components: dict
-    enabled: tuple
-    beta: np.ndarray
-    b: np.ndarray
-    a: np.ndarray
-    time: float
-    downwash: float
-    w_N: np.ndarray
-    s: np.ndarray
-    stroke: int
-    reversal: bool
+    def __init__(self, array, mask, *, beta, b, a, time, downwash, w_N, s, stroke, reversal):
+        self.array = array
+        self._mask = mask
+        self.enabled = tuple(n for n, on in zip(COMPONENT_NAMES, mask) if on)
+        self.beta, self.b, self.a = beta, b, a
+        self.time, self.downwash, self.w_N, self.s = time, downwash, w_N, s
+        self.stroke, self.reversal = stroke, reversal
+        self._total = array[mask].sum(axis=0)
+
+    @property
+    def components(self) -> dict:
+        return {n: StripLoads(*self.array[i], b=self.b, a=self.a) for i, n in enumerate(COMPONENT_NAMES)}
+
+    def _select(self, name, names) -> np.ndarray:
+        if name is not None:
+            return self.array[COMPONENT_NAMES.index(name)]
+        if names is None:
+            return self._total
+        idx = [COMPONENT_NAMES.index(n) for n in names]
+        return self.array[idx].sum(axis=0) if idx else np.zeros_like(self._total)
 
     def total(self, names=None) -> StripLoads:
         """Sum of the enabled components (or of ``names``)."""
-        names = self.enabled if names is None else tuple(names)
-        if not names:
-            z = np.zeros_like(self.b)
-            return StripLoads(z, z, z, self.a.copy())
-        return _add([self.components[n] for n in names], self.b, self.a)
+        return StripLoads(*self._select(None, names), b=self.b, a=self.a)
 
     def _resolved(self, name, names):
-        if name is not None:
-            sl = self.components[name]
-        else:
-            sl = self.total(names)
+        FN, FP, _ = self._select(name, names)
         sb, cb = np.sin(self.beta), np.cos(self.beta)
-        return sl.F_N * cb + sl.F_P * sb, -sl.F_N * sb + sl.F_P * cb
+        return FN * cb + FP * sb, -FN * sb + FP * cb
 
     def vertical(self, name: str | None = None, names=None) -> float:
         """Vertical force (paper's F_V, upwards in the stroke frame, eq. 130), N."""
@@ -389,8 +395,7 @@ class WingLoads:
 
     def hinge_moment(self, name: str | None = None, names=None) -> float:
         """Pitching moment about the pitch axis, N m (positive pitching up)."""
-        sl = self.components[name] if name is not None else self.total(names)
-        return float(np.sum(sl.M))
+        return float(np.sum(self._select(name, names)[2]))
 
 
 class WakeState:
@@ -491,39 +496,43 @@ class WingAero:
         self._a = wing.a
         self._ref = int(np.argmax(wing.b))  # max-chord strip: reversal detection (Section 5.5)
         self._delta = self.config.vortex_core * wing.b
+        self._te_arm = wing.b * (1.0 - wing.a)  # hinge to TE along the chord, m
+        self._le_arm = wing.b * (1.0 + wing.a)  # hinge to LE, m
+        self._zeros = np.zeros(wing.n_strips)
+        self._zeros.setflags(write=False)
+        self._mask = np.array([getattr(self.config.components, n) for n in COMPONENT_NAMES])
+        self._out = np.zeros((len(COMPONENT_NAMES), 3, wing.n_strips))  # scratch, per unit span
 
     def initial_state(self) -> WakeState:
         return WakeState(self.wing.n_strips, self.config)
 
-    # -- the wakeless normal force that the wake models work on -------------
-    def _wake_input(self, u_P, u_N, beta_dot, beta):
-        """Normal force per unit span seen by the wake models: quasi-steady (+ Polhamus), N/m."""
+    # -- the wakeless force that the wake models work on --------------------
+    def _wake_input(self, u_P, u_N, beta_dot, sb, cb, pol=None):
+        """Force per unit span seen by the wake models, N/m: the quasi-steady normal force,
+        plus the Polhamus one when Polhamus is on (paper Section 6.8), or their
+        vertical resultant with ``WagnerDirection.VERTICAL`` (eq. 130).
+        ``pol`` is the Polhamus ``(F_N, F_P, M)`` at these kinematics if already known.
+        """
         b, a, rho, cfg = self._b, self._a, self.rho, self.config
         F = 2.0 * math.pi * rho * b * u_P * (u_N + b * beta_dot * (0.5 - a))  # eq. (23)
-        F_P = None
         if cfg.components.polhamus:
-            F_NP, F_PP, _ = S.polhamus(u_N=u_N, beta_dot=beta_dot, b=b, a=a, phi=self.wing.phi, rho=rho,
-                                       suction=cfg.suction, turn=cfg.turn_direction, zeta=cfg.polhamus_point)
-            F = F + F_NP
-            F_P = F_PP
+            if pol is None:
+                pol = S.polhamus(u_N=u_N, beta_dot=beta_dot, b=b, a=a, phi=self.wing.phi, rho=rho,
+                                 suction=cfg.suction, turn=cfg.turn_direction, zeta=cfg.polhamus_point)
+            F = F + pol[0]
         if cfg.wagner_direction is WagnerDirection.VERTICAL:
-            # vertical force of the quasi-steady (+ Polhamus) loads, eq. (130)
-            F_PQ = S.leading_edge_suction(u_N=u_N, beta_dot=beta_dot, b=b, a=a, rho=rho, suction=cfg.suction)
-            par = F_PQ if F_P is None else F_PQ + F_P
-            return F * np.cos(beta) + par * np.sin(beta)
+            par = S.leading_edge_suction(u_N=u_N, beta_dot=beta_dot, b=b, a=a, rho=rho, suction=cfg.suction)
+            if cfg.components.polhamus:
+                par = par + pol[1]
+            return F * cb + par * sb
         return F
-
-    def _directed(self, y, beta):
-        """Per-unit-span (F_N, F_P) of a wake correction ``y`` in the configured direction."""
-        if self.config.wagner_direction is WagnerDirection.VERTICAL:
-            return y * np.cos(beta), y * np.sin(beta)  # eqs. (132)-(133) with F_H = 0
-        return y, np.zeros_like(y)
 
     def step(self, state: WakeState, kin: StripKinematics, dt: float) -> WingLoads:
         """Loads at the end of a step of ``dt`` seconds with kinematics ``kin``; advances ``state``.
 
         The first step after :meth:`WakeState.reset` starts impulsively (its
-        ``dt`` only sets the time).
+        ``dt`` only sets the time).  Bad input raises ``ValueError`` before the
+        state changes.
         """
         n = self.wing.n_strips
         kin = kin.validated(n)
@@ -531,19 +540,17 @@ class WingAero:
         if not (math.isfinite(dt) and dt >= 0.0):
             raise ValueError(f"time step dt must be a finite number >= 0 s, got {dt!r}")
         cfg, rho = self.config, self.rho
-        b, a, dr, r = self._b, self._a, self.wing.dr, self.wing.r
+        b, a, r = self._b, self._a, self.wing.r
         u_P, u_N, bd, beta = kin.u_P, kin.u_N, kin.beta_dot, kin.beta
         first = state.steps == 0
         time = state.time + (0.0 if first else dt)
 
-        # ---- geometry in the unrolled stroke plane (wake module docstring) --
+        # ---- geometry in the unrolled stroke plane (see flapsim.aero.wake) --
         cb, sb = np.cos(beta), np.sin(beta)
         x_h = r * kin.theta
-        z_h = -r * math.sin(kin.psi)
-        x_te = x_h + b * (1.0 - a) * cb
-        z_te = z_h - b * (1.0 - a) * sb
-        x_le = x_h - b * (1.0 + a) * cb
-        z_le = z_h + b * (1.0 + a) * sb
+        z_h = r * -math.sin(kin.psi)
+        x_te = x_h + self._te_arm * cb
+        z_te = z_h - self._te_arm * sb
 
         # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6)
         reversal = False
@@ -557,58 +564,65 @@ class WingAero:
                 state.direction = d
         state.x_ref_prev = float(x_te[self._ref])
 
-        # ---- per-strip wakeless components (per unit span) -------------------
-        qs = S.quasi_steady(u_P=u_P, u_N=u_N, beta_dot=bd, b=b, a=a, rho=rho, suction=cfg.suction)
+        # ---- wakeless components, per unit span: rows of (F_N, F_P, M) ------
+        out = self._out
+        out[0] = S.quasi_steady(u_P=u_P, u_N=u_N, beta_dot=bd, b=b, a=a, rho=rho, suction=cfg.suction)
         pol = S.polhamus(u_N=u_N, beta_dot=bd, b=b, a=a, phi=self.wing.phi, rho=rho, suction=cfg.suction,
                          turn=cfg.turn_direction, zeta=cfg.polhamus_point)
-        amd = S.added_mass_dirichlet(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
-                                     b=b, a=a, rho=rho, suction=cfg.suction)
-        amk = S.added_mass_kutta(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
-                                 b=b, a=a, rho=rho)
+        out[1] = pol
+        out[4] = S.added_mass_dirichlet(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
+                                        b=b, a=a, rho=rho, suction=cfg.suction)
+        out[5] = S.added_mass_kutta(u_N=u_N, u_N_dot=kin.u_N_dot, beta_dot=bd, beta_ddot=kin.beta_ddot,
+                                    b=b, a=a, rho=rho)
+        out[5] *= cfg.kutta_fraction
 
         # ---- distance travelled in semichords (errata A5), trapezoidal --------
         speed = np.hypot(u_P, u_N)
-        ds = np.zeros(n) if first else 0.5 * (speed + state.speed_prev) * dt / b
-        state.s += ds
+        if first:
+            ds = np.zeros(n)
+        else:
+            ds = (speed + state.speed_prev) * (0.5 * dt) / b
+            state.s += ds
         state.speed_prev[:] = speed
 
         # ---- primary wake: Wagner, Duhamel recursively (Sections 6.2, 6.6) ---
-        y_w = state.wagner.advance(self._wake_input(u_P, u_N, bd, beta), ds)
+        base = self._wake_input(u_P, u_N, bd, sb, cb, pol)
+        y_w = state.wagner.advance(base, ds)
 
         # ---- shed vorticity of this step into the stroke's filament ------------
-        gamma = 2.0 * math.pi * b * (u_N + b * bd * (0.5 - a))  # paper's bound circulation, eqs. (19)-(20)
+        gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # bound circulation, eqs. (19)-(20)
         state.wake.shed(x_te, z_te, gamma - state.gamma_prev)
         state.gamma_prev[:] = gamma
 
         # ---- secondary wakes: Loewy sum at the LE, through Küssner (A7, A8) ---
-        w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)
-        w_N = w_x * sb + w_z * cb  # eq. (121) for the induced velocity
-        dF_K = self._wake_input(u_P, u_N + w_N, bd, beta) - self._wake_input(u_P, u_N, bd, beta)
-        y_k = dF_K + state.kussner.advance(dF_K, ds)  # full psi'_K Duhamel (errata A7)
+        if state.wake.count:
+            x_le = x_h - self._le_arm * cb
+            z_le = z_h + self._le_arm * sb
+            w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)
+            w_N = w_x * sb + w_z * cb  # eq. (121) for the induced velocity
+            dF_K = self._wake_input(u_P, u_N + w_N, bd, sb, cb) - base
+        else:
+            w_N = dF_K = self._zeros
+        y_k = dF_K + state.kussner.advance(dF_K, ds)  # Duhamel with the full psi'_K (errata A7)
 
-        # ---- assemble: per unit span -> per strip ------------------------------
-        zw = cfg.wake_point
-        wN, wP = self._directed(y_w, beta)
-        kN, kP = self._directed(y_k, beta)
-        kf = cfg.kutta_fraction
-        raw = {
-            "quasi_steady": qs,
-            "polhamus": pol,
-            "wagner": (wN, wP, S.point_force_moment(wN, b=b, a=a, zeta=zw)),
-            "kussner": (kN, kP, S.point_force_moment(kN, b=b, a=a, zeta=zw)),
-            "added_mass_dirichlet": amd,
-            "added_mass_kutta": (kf * amk[0], kf * amk[1], kf * amk[2]),
-        }
-        comps = {name: StripLoads.from_forces(F_N * dr, F_P * dr, M * dr, b=b, a=a)
-                 for name, (F_N, F_P, M) in raw.items()}
+        # ---- wake corrections, acting at wake_point ----------------------------
+        arm = b * (a - cfg.wake_point)
+        if cfg.wagner_direction is WagnerDirection.VERTICAL:
+            out[2] = (y_w * cb, y_w * sb, y_w * cb * arm)  # eqs. (132)-(133) with F_H = 0
+            out[3] = (y_k * cb, y_k * sb, y_k * cb * arm)
+        else:
+            out[2, 0], out[2, 1], out[2, 2] = y_w, 0.0, y_w * arm
+            out[3, 0], out[3, 1], out[3, 2] = y_k, 0.0, y_k * arm
+
         loads = WingLoads(
-            components=comps, enabled=cfg.components.enabled(), beta=beta, b=b, a=a, time=time,
-            downwash=state.downwash, w_N=w_N, s=state.s.copy(), stroke=state.strokes, reversal=reversal,
+            out * self.wing.dr, self._mask, beta=beta, b=b, a=a, time=time, downwash=state.downwash,
+            w_N=w_N, s=state.s.copy(), stroke=state.strokes, reversal=reversal,
         )
 
         # ---- bookkeeping for the momentum downwash ----------------------------
         if not first:
-            state.lift_impulse += loads.vertical() * dt
+            FN, FP, _ = loads._total
+            state.lift_impulse += float(np.dot(FN, cb) + np.dot(FP, sb)) * dt  # F_V, eq. (130)
         state.theta_min = min(state.theta_min, kin.theta)
         state.theta_max = max(state.theta_max, kin.theta)
         state.steps += 1

@@ -188,4 +188,5 @@ class SecondaryWake:
         if self.count == 0:
             zero = np.zeros(self.n)
             return zero, zero.copy()
-        return induced_velocity(self.gamma, self.x, self.z, x, z, delta)
+        k = self.count  # slots fill from 0 until the ring is full
+        return induced_velocity(self.gamma[:k], self.x[:k], self.z[:k], x, z, delta)
