@@ -1,0 +1,493 @@
+"""The MuJoCo coupling: kinematics out of MjData, wrenches into ``xfrc_applied``.
+
+:class:`Aerodynamics` binds the wings declared in an MJCF model to the
+indicial-Polhamus model.  One mechanism, :meth:`Aerodynamics.apply`, reads the
+current kinematics of every wing, advances each wing's wake state when (and
+only when) the simulation has moved on to a new accepted step, and writes one
+wrench per wing body.  Three ways in use it:
+
+* :meth:`Aerodynamics.step` -- an explicit step for your own loop;
+* :meth:`Aerodynamics.installed` -- a context manager that installs a global
+  control callback, so that any loop that calls ``mj_step`` flies, the passive
+  viewer included;
+* :class:`DmControlHook` -- ``before_substep(physics, random_state)`` for
+  dm_control, which recompiles its model on reset.
+
+Once per accepted step: MuJoCo calls the control callback once per RK4 stage
+(at t, t+h/2, t+h/2, t+h) and on every ``mj_forward``.  The wake state advances
+on the first call at a new time; the RK4 stages of that step and any further
+``mj_forward`` at the same time re-apply the same wrench (the aerodynamic
+loads are held over the step).  A call at an earlier time (``mj_resetData``,
+or restoring an earlier state) resets the wake state.
+
+flapsim owns the ``xfrc_applied`` rows of the wing bodies: they are
+overwritten at every call.  MuJoCo's own fluid model is switched off (the
+density is read, then ``opt.density`` and ``opt.viscosity`` are set to 0 in
+the model flapsim is given) so that it does not act on top.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import dataclasses
+import math
+import sys
+import warnings
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from ..aero import COMPONENT_NAMES, AeroConfig, StripKinematics, WingAero, WingLoads
+from .declaration import WingDeclaration, parse_declarations
+
+__all__ = ["Aerodynamics", "DmControlHook", "NonFiniteForceError", "WingState", "MIN_STEPS_PER_WINGBEAT"]
+
+#: Fewer steps per wingbeat than this and the mean lift moves by more than 1 % (measured on Robofly,
+#: see README "Convergence"); a warning is given below it.
+MIN_STEPS_PER_WINGBEAT = 200
+
+
+class NonFiniteForceError(FloatingPointError):
+    """A wing's force or wake state became NaN or infinite."""
+
+
+@dataclasses.dataclass
+class WingState:
+    """What the coupling knows about one wing after the last accepted step (for logging).
+
+    Attributes
+    ----------
+    loads : WingLoads or None
+    force, torque : ndarray, shape (3,)
+        The wrench written to ``xfrc_applied`` (world frame, N and N m about the body's COM).
+    strip_points : ndarray, shape (n, 3)
+        World positions of the strip hinge points, m.
+    normal, chord, span, up, stroke_dir : ndarray, shape (3,)
+        World unit vectors of the wing (normal, LE->TE, root->tip), of the stroke-plane normal and of
+        the +theta direction at the wing.
+    theta, psi, beta : float
+        Stroke, deviation and pitch angles, rad (paper Fig. 35).
+    """
+
+    loads: WingLoads | None = None
+    force: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    torque: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    strip_points: np.ndarray | None = None
+    normal: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    chord: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    span: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    up: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    stroke_dir: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    theta: float = 0.0
+    psi: float = 0.0
+    beta: float = 0.0
+
+    def strip_forces(self, names=None) -> np.ndarray:
+        """World force on each strip, N, shape (n, 3): the total, or the sum of component ``names``."""
+        tot = self.loads.total(names)
+        F_N, F_P = tot.F_N, tot.F_P
+        return F_N[:, None] * self.normal[None, :] - F_P[:, None] * self.chord[None, :]
+
+    def component_forces(self) -> np.ndarray:
+        """World force of every component (in COMPONENT_NAMES order) on the whole wing, N, shape (6, 3)."""
+        arr = self.loads.array
+        return arr[:, 0].sum(axis=1)[:, None] * self.normal - arr[:, 1].sum(axis=1)[:, None] * self.chord
+
+
+class _Wing:
+    """One declared wing bound to its model: geometry resolved once, state carried."""
+
+    def __init__(self, decl: WingDeclaration, model: mujoco.MjModel, rho: float, config: AeroConfig):
+        self.decl = decl
+        self.name = decl.name
+        self.body = decl.body_id
+        self.root = int(model.body_rootid[decl.body_id])
+        self.aero = WingAero(decl.wing, rho=rho, config=config)
+        self.state = self.aero.initial_state()
+        w = decl.wing
+        self.p_body = decl.origin[None, :] + w.r[:, None] * decl.span[None, :]  # strip hinge points, body frame
+        self.e_c, self.e_s = decl.chord_axis, decl.span
+        self.e_n = np.cross(decl.span, decl.chord_axis)  # "upper" normal: (e_c, e_n, e_s) right-handed
+        self.E_body = np.column_stack([self.e_c, self.e_s, self.e_n])
+        self.up_body = decl.up_body
+        self.u_N_prev = np.zeros(w.n_strips)
+        self.beta_dot_prev = np.zeros(w.n_strips)
+        self.e_ref = None  # reference radial direction in the up-body frame (stroke angle 0)
+        self.out = WingState()
+
+    def reset(self) -> None:
+        self.state.reset()
+        self.u_N_prev[:] = 0.0
+        self.beta_dot_prev[:] = 0.0
+
+
+def _frame(data, body):
+    return data.xpos[body], data.xmat[body].reshape(3, 3)
+
+
+def _cross(a, b) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs ~40 us in a hot loop)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+class Aerodynamics:
+    """The indicial-Polhamus aerodynamics of every wing declared in ``model``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        A model with ``flapsim.wing.*`` declarations (see
+        :mod:`flapsim.coupling.declaration`).  Its ``opt.density`` and
+        ``opt.viscosity`` are set to 0 after the density has been read.
+    config : AeroConfig, optional
+        Model options, the same for every wing.
+    wind : array_like (3,) or callable, optional
+        Uniform wind velocity in the world frame, m/s, or a function of
+        simulation time returning it.  Default still air.
+    stabilise_added_mass : bool, optional
+        The added-mass forces use accelerations of the previous step (an
+        explicit, loosely coupled scheme), which diverges when the added
+        inertia outweighs the wing's own (data.md section 6: all wings in oil,
+        insect wings in air).  With this on (default), each declared wing joint
+        gets an artificial inertia M~ of half its largest added inertia in
+        ``dof_armature``, cancelled by ``qfrc_applied = M~ qacc`` of the previous
+        step, so that the coupling's loop gain stays below 1 whatever the
+        added-mass ratio; the physics is unchanged to first order in the step.
+        flapsim then owns those ``qfrc_applied`` entries.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, config: AeroConfig | None = None,
+                 wind: np.ndarray | Callable[[float], np.ndarray] | None = None,
+                 stabilise_added_mass: bool = True):
+        decls = parse_declarations(model)
+        self.model = model
+        self.rho = float(model.opt.density)
+        self.config = AeroConfig() if config is None else config
+        model.opt.density = 0.0
+        model.opt.viscosity = 0.0
+        self.wings = [_Wing(d, model, self.rho, self.config) for d in decls]
+        self._wind = wind
+        self._wind_now = self._wind_at(0.0)
+        self._rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+        self._h = float(model.opt.timestep)
+        self._t_commit: float | None = None
+        self._pending_stages = 0
+        self._error: BaseException | None = None
+        self._warned_resolution = False
+        self.steps = 0
+        self._init_reference()
+        self._stab_dofs = np.zeros(0, dtype=int)
+        self._stab_inertia = np.zeros(0)
+        self._stab_torque = np.zeros(0)
+        if stabilise_added_mass:
+            self._init_stabiliser()
+
+    # -- set-up --------------------------------------------------------------
+    def _wind_at(self, t: float) -> np.ndarray:
+        w = self._wind
+        if w is None:
+            return np.zeros(3)
+        v = np.asarray(w(t) if callable(w) else w, dtype=float)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"wind must be three finite numbers (m/s, world frame), got {v!r}")
+        return v
+
+    def _init_reference(self) -> None:
+        """Stroke angle 0: each wing's span direction in the model's reference pose (qpos0)."""
+        d = mujoco.MjData(self.model)
+        mujoco.mj_kinematics(self.model, d)
+        for w in self.wings:
+            _, R = _frame(d, w.body)
+            _, Ru = _frame(d, w.up_body)
+            up = Ru @ w.decl.up
+            e = R @ w.e_s
+            e = e - (e @ up) * up
+            n = np.linalg.norm(e)
+            if n < 1e-9:
+                raise ValueError(f"wing '{w.name}': the span axis is along the stroke-plane normal 'up'")
+            w.e_ref = Ru.T @ (e / n)
+
+    def _init_stabiliser(self) -> None:
+        """Artificial joint inertia M~ = half the largest added inertia of each wing joint (see class doc)."""
+        m, d = self.model, mujoco.MjData(self.model)
+        mujoco.mj_kinematics(m, d)
+        kf = self.config.kutta_fraction
+        dofs, inertia = [], []
+        for w in self.wings:
+            wing = w.decl.wing
+            b, a, dr = wing.b, wing.a, wing.dr
+            m_n = (1.0 + 2.0 * kf) * math.pi * self.rho * b * b * dr  # normal added mass per strip, kg (eqs. 67, 70)
+            # added inertia about the hinge per strip, kg m^2 (eqs. 88, 92 with the errata's factor)
+            i_h = math.pi * self.rho * b**4 * dr * np.abs((a * a + 0.125) - kf * (2 * a - 0.5) * (0.5 - a))
+            xp, R = _frame(d, w.body)
+            P = xp + w.p_body @ R.T
+            for j in (w.decl.stroke_joint, w.decl.deviation_joint, w.decl.pitch_joint):
+                if j is None:
+                    continue
+                axis, anchor = d.xaxis[j], d.xanchor[j]
+                arm = P - anchor
+                dist2 = np.sum(arm * arm, axis=1) - (arm @ axis) ** 2  # squared distance from the axis
+                # largest: wing normal along the motion of every strip, plus the hinge inertia about the axis
+                I_add = float(np.sum(m_n * dist2) + np.sum(i_h) * (float(axis @ (R @ w.e_s)) ** 2))
+                dofs.append(int(m.jnt_dofadr[j]))
+                inertia.append(0.5 * I_add)
+        self._stab_dofs = np.array(dofs, dtype=int)
+        self._stab_inertia = np.array(inertia)
+        self._stab_torque = np.zeros(len(dofs))
+        m.dof_armature[self._stab_dofs] += self._stab_inertia
+
+    @property
+    def wing_names(self) -> list[str]:
+        return [w.name for w in self.wings]
+
+    def wing(self, name: str) -> WingState:
+        """What the last accepted step gave for wing ``name``."""
+        for w in self.wings:
+            if w.name == name:
+                return w.out
+        raise KeyError(f"no wing named {name!r}; wings: {', '.join(self.wing_names)}")
+
+    def reset(self) -> None:
+        """Forget every wake state; the next step starts impulsively."""
+        for w in self.wings:
+            w.reset()
+        self._t_commit = None
+        self._pending_stages = 0
+        self.steps = 0
+
+    # -- the mechanism ---------------------------------------------------------
+    def apply(self, data: mujoco.MjData, *, kinematics_ready: bool = False) -> None:
+        """Write the wings' wrenches for the current state of ``data``.
+
+        Advances the wake states if ``data.time`` is a new accepted step (see
+        the module docstring); otherwise re-applies the current wrenches.
+        ``kinematics_ready`` says that ``data``'s positions and velocities are
+        already computed for its state (inside a MuJoCo callback they are).
+        """
+        if self._error is not None:
+            raise self._error
+        t = float(data.time)
+        eps = 1e-9 * self._h + 1e-12 * abs(t)
+        tc = self._t_commit
+        if tc is not None and t < tc - eps:
+            self.reset()  # time went back: mj_resetData or a restored earlier state
+            tc = None
+        if tc is not None:
+            if self._pending_stages and tc + eps < t <= tc + self._h + eps:
+                self._pending_stages -= 1  # an RK4 stage of the committed step
+                self._write(data)
+                return
+            if abs(t - tc) <= eps:
+                self._write(data)  # another mj_forward at the same time
+                return
+        if not kinematics_ready:
+            mujoco.mj_kinematics(self.model, data)
+            mujoco.mj_comPos(self.model, data)
+            mujoco.mj_comVel(self.model, data)
+        dt = 0.0 if tc is None else t - tc
+        if self._stab_dofs.size:
+            # cancel the artificial inertia with last step's acceleration (0 after a reset)
+            self._stab_torque = self._stab_inertia * (data.qacc[self._stab_dofs] if tc is not None else 0.0)
+        self._advance(data, t, dt)
+        self._t_commit = t
+        self._pending_stages = 3 if self._rk4 else 0
+        self._write(data)
+
+    def step(self, data: mujoco.MjData, n: int = 1) -> None:
+        """Advance the simulation by ``n`` steps of ``mj_step`` with the aerodynamics applied."""
+        for _ in range(int(n)):
+            self.apply(data)
+            mujoco.mj_step(self.model, data)
+
+    def _write(self, data) -> None:
+        xf = data.xfrc_applied
+        for w in self.wings:
+            xf[w.body, :3] = w.out.force
+            xf[w.body, 3:] = w.out.torque
+        if self._stab_dofs.size:
+            data.qfrc_applied[self._stab_dofs] = self._stab_torque
+
+    def _advance(self, data, t: float, dt: float) -> None:
+        self._wind_now = self._wind_at(t)
+        results = []
+        for w in self.wings:
+            results.append(self._wing_step(w, data, t, dt))
+        for w, (force, torque) in zip(self.wings, results):
+            w.out.force, w.out.torque = force, torque
+        self.steps += 1
+        self._check_resolution(t)
+
+    def _wing_step(self, w: _Wing, data, t: float, dt: float):
+        xp, R = _frame(data, w.body)
+        P = xp + w.p_body @ R.T  # strip hinge points, world
+        E = R @ w.E_body  # columns: chord (LE->TE), span (root->tip), normal, world
+        E_c, E_s, E_n = E[:, 0], E[:, 1], E[:, 2]
+        ox, oy, oz = data.cvel[w.body, :3]
+        # v(P) = v_c + omega x (P - c), c the subtree COM of the tree (MuJoCo's com-based cvel)
+        skew_T = np.array([[0.0, oz, -oy], [-oz, 0.0, ox], [oy, -ox, 0.0]])
+        v = data.cvel[w.body, 3:] + (P - data.subtree_com[w.root]) @ skew_T
+        v_rel = self._wind_now - v  # fluid relative to the strips
+        u_P = v_rel @ E_c
+        u_N = v_rel @ E_n
+        beta_dot = np.full(u_N.shape, -(ox * E_s[0] + oy * E_s[1] + oz * E_s[2]))  # u_NE = u_N + b bd (zeta - a)
+        if dt > 0.0:
+            u_N_dot = (u_N - w.u_N_prev) / dt  # rate of change in the wing frame (eq. 62), backward difference
+            beta_ddot = (beta_dot - w.beta_dot_prev) / dt
+        else:
+            u_N_dot = np.zeros_like(u_N)
+            beta_ddot = np.zeros_like(u_N)
+        # stroke-plane angles (paper Fig. 35): theta about 'up', psi positive downwards, beta of the chord
+        Ru = data.xmat[w.up_body].reshape(3, 3)
+        up = Ru @ w.decl.up
+        s_up = float(E_s @ up)
+        psi = -math.asin(max(-1.0, min(1.0, s_up)))
+        e_p = E_s - s_up * up
+        e_p /= max(math.sqrt(float(e_p @ e_p)), 1e-12)
+        e_ref = Ru @ w.e_ref
+        H = _cross(up, e_p)  # +theta direction at the wing
+        theta = math.atan2(float(e_ref @ _cross(e_p, up)), float(e_ref @ e_p))  # (e_ref x e_p) . up
+        beta = math.atan2(-float(E_c @ up), float(E_c @ H))
+        kin = StripKinematics(u_P=u_P, u_N=u_N, beta_dot=beta_dot, u_N_dot=u_N_dot, beta_ddot=beta_ddot,
+                              beta=np.full_like(u_N, beta), theta=theta, psi=psi)
+        try:
+            loads = w.aero.step(w.state, kin, dt)
+        except ValueError as exc:
+            raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: {exc}") from None
+        F_N, F_P, M = loads._total
+        sN, sP = float(F_N.sum()), float(F_P.sum())
+        force = sN * E_n - sP * E_c  # F_P points to the LE (-e_c)
+        arm = P - data.xipos[w.body]
+        # sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s (the hinge moment pitches up about -E_s)
+        torque = _cross(F_N @ arm, E_n) - _cross(F_P @ arm, E_c) - float(M.sum()) * E_s
+        if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
+            bad = [n for i, n in enumerate(COMPONENT_NAMES) if not np.all(np.isfinite(loads.array[i]))]
+            raise NonFiniteForceError(
+                f"wing '{w.name}': the {', '.join(bad) or 'total'} load became non-finite at t = {t:.6g} s; "
+                "no force was written"
+            )
+        w.u_N_prev[:] = u_N
+        w.beta_dot_prev[:] = beta_dot
+        o = w.out
+        o.loads, o.strip_points = loads, P
+        o.normal, o.chord, o.span, o.up, o.stroke_dir = E_n, E_c, E_s, up, H
+        o.theta, o.psi, o.beta = theta, psi, beta
+        return force, torque
+
+    def _check_resolution(self, t: float) -> None:
+        if self._warned_resolution:
+            return
+        strokes = [w.state for w in self.wings if w.state.strokes >= 3]
+        if not strokes:
+            return
+        st = strokes[0]
+        beat = 2.0 * (t - st.t_reversal) if st.strokes < 3 else None
+        hist = list(st.history)
+        if len(hist) == 2:
+            beat = hist[0][1] + hist[1][1]
+        if beat and beat / self._h < MIN_STEPS_PER_WINGBEAT:
+            self._warned_resolution = True
+            warnings.warn(
+                f"flapsim: {beat / self._h:.0f} steps per wingbeat (timestep {self._h:g} s); the aerodynamics need "
+                f"at least {MIN_STEPS_PER_WINGBEAT} for 1 % accuracy in mean lift",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+
+    # -- the global callback ----------------------------------------------------
+    @contextlib.contextmanager
+    def installed(self, data: mujoco.MjData):
+        """Install a global MuJoCo control callback that flies ``data`` while the block runs.
+
+        The callback is a C function pointer (ctypes), so that models can still
+        be compiled while it is installed: calls for any other ``MjData`` (the
+        compiler's, a renderer's copy) do nothing.  Errors inside the callback
+        (a non-finite force) stop the forces, and are raised by the next call
+        into this object and when the block ends.
+        """
+        _Registry.add(data, self)
+        try:
+            yield self
+        finally:
+            _Registry.remove(data)
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def _from_callback(self, data) -> None:
+        if self._error is not None:
+            for w in self.wings:
+                data.xfrc_applied[w.body] = 0.0
+            return
+        try:
+            self.apply(data, kinematics_ready=True)
+        except BaseException as exc:  # never let an exception cross the C callback
+            self._error = exc
+            for w in self.wings:
+                data.xfrc_applied[w.body] = 0.0
+            print(f"flapsim: aerodynamics stopped: {exc}", file=sys.stderr)
+
+
+_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
+
+
+class _Registry:
+    """The process-wide control callback, dispatching on the MjData address."""
+
+    sessions: dict[int, tuple] = {}
+    previous = None
+    c_function = None
+
+    @classmethod
+    def add(cls, data, session) -> None:
+        addr = data._address
+        if addr in cls.sessions:
+            raise RuntimeError("flapsim is already installed for this MjData")
+        if not cls.sessions:
+            current = mujoco.get_mjcb_control()
+            if current is not None and current is not cls.c_function:
+                raise RuntimeError("another MuJoCo control callback is installed; flapsim will not replace it")
+            cls.c_function = _CALLBACK(cls._dispatch)
+            mujoco.set_mjcb_control(cls.c_function)
+        cls.sessions[addr] = (session, data)
+
+    @classmethod
+    def remove(cls, data) -> None:
+        cls.sessions.pop(data._address, None)
+        if not cls.sessions:
+            mujoco.set_mjcb_control(None)
+
+    @staticmethod
+    def _dispatch(m_ptr, d_ptr) -> None:
+        entry = _Registry.sessions.get(d_ptr)
+        if entry is not None:
+            entry[0]._from_callback(entry[1])
+
+
+class DmControlHook:
+    """The aerodynamics as a dm_control ``before_substep`` hook.
+
+    dm_control (composer) recompiles the model on reset, so the hook binds
+    itself anew whenever ``physics.model`` changes (the wake state starts
+    fresh), and switches off MuJoCo's own fluid model on each new model.
+
+    Use it from an Entity or a Task::
+
+        hook = DmControlHook(config=AeroConfig())
+        def before_substep(self, physics, random_state):
+            hook.before_substep(physics, random_state)
+    """
+
+    def __init__(self, *, config: AeroConfig | None = None, wind=None):
+        self.config = config
+        self.wind = wind
+        self.aero: Aerodynamics | None = None
+        self._model_address = None
+
+    def before_substep(self, physics, random_state=None) -> None:
+        model, data = physics.model.ptr, physics.data.ptr
+        if self._model_address != model._address:
+            self.aero = Aerodynamics(model, config=self.config, wind=self.wind)
+            self._model_address = model._address
+        self.aero.apply(data)

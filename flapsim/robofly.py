@@ -1,0 +1,262 @@
+"""The paper's validation case: Dickinson's Robofly, advanced rotation, 4 cycles (Sections 8-9).
+
+:func:`run` flies ``models/mjcf/robofly/robofly.xml`` in MuJoCo with the
+servos following the wingbeat pattern, and returns the force traces; the
+build-up of the paper's Section 9 is one run per stage.  Lift is the vertical
+force; drag is Dickinson's: the horizontal force opposing the wing's motion
+(paper Section 9.2 with the errata's sign: -F_H sign(u_HT)).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .aero import COMPONENT_NAMES, AeroConfig, Components
+from .coupling import Aerodynamics
+from .kinematics import PitchShape, StrokeShape, WingbeatPattern
+from .paths import model_path
+
+__all__ = ["ROBOFLY", "STAGES", "RoboflyRun", "run", "pattern", "build_up", "MEASURED_LIFT_N", "MEASURED_DRAG_N"]
+
+ROBOFLY = "robofly/robofly.xml"
+FREQUENCY_HZ = 0.168  # paper Section 8
+STROKE_AMPLITUDE = math.radians(80.0)  # each side of mid-stroke, paper Section 8.2
+ALPHA = math.radians(45.0)  # mid-stroke angle of attack, paper Section 9.1
+STROKE_SHARPNESS = 0.95  # K of the smoothed triangle (approximate: "near-triangular", Section 8.2)
+MEASURED_LIFT_N = 0.40  # paper Section 9.1
+MEASURED_DRAG_N = 0.60  # paper Section 9.2
+
+#: The paper's build-up (Section 9): stage name -> (components, Kutta-Joukowski fraction, the paper's words).
+STAGES = {
+    "quasi-steady": (("quasi_steady",), 1.0, "lift ~2x measured (Fig. 9); almost no drag (Fig. 24)"),
+    "+ Polhamus": (("quasi_steady", "polhamus"), 1.0, "lift still ~2x (Fig. 11); drag ~2x (Fig. 25)"),
+    "+ primary wake": (("quasi_steady", "polhamus", "wagner"), 1.0, "lift much reduced (Fig. 13)"),
+    "+ secondary wake": (("quasi_steady", "polhamus", "wagner", "kussner"), 1.0, "lift 0.37 N (Fig. 15, 19)"),
+    "+ added mass": (COMPONENT_NAMES, 1.0, "mean unchanged, 0.37 N (Fig. 17); drag 1.00 N (Fig. 29)"),
+    "+ added mass, 1/2 KJ": (COMPONENT_NAMES, 0.5, "best fit (Fig. 22): 0.37 N"),
+}
+PAPER_MEAN = {"+ secondary wake": (0.37, None), "+ added mass": (0.37, 1.00), "+ added mass, 1/2 KJ": (0.37, None)}
+
+
+def pattern(timing: str = "advanced") -> WingbeatPattern:
+    """The Robofly wingbeat: 0.168 Hz, +-80 deg near-triangular stroke, 45 deg, a named rotation timing."""
+    return WingbeatPattern(
+        FREQUENCY_HZ,
+        StrokeShape(STROKE_AMPLITUDE, sharpness=STROKE_SHARPNESS),
+        PitchShape.timing(timing, ALPHA),
+    )
+
+
+@dataclasses.dataclass
+class RoboflyRun:
+    """Traces of one Robofly run (arrays over the steps).
+
+    Attributes
+    ----------
+    t : ndarray
+        Time, s.
+    lift, drag : ndarray
+        Total vertical force and Dickinson's drag, N.
+    lift_by, drag_by : dict of str to ndarray
+        The same per component (every component, whether or not it acted).
+    tracking_deg : float
+        Largest |measured - commanded| joint angle over the run, deg.
+    wall_s : float
+        Wall time of the simulation loop, s.
+    steps : int
+    """
+
+    t: np.ndarray
+    lift: np.ndarray
+    drag: np.ndarray
+    lift_by: dict
+    drag_by: dict
+    tracking_deg: float
+    wall_s: float
+    steps: int
+    fluid_lift: np.ndarray | None = None
+    fluid_drag: np.ndarray | None = None
+
+    @property
+    def mean_lift(self) -> float:
+        return float(np.mean(self.lift))
+
+    @property
+    def mean_drag(self) -> float:
+        return float(np.mean(self.drag))
+
+
+def _load(timestep: float | None, strips: int | None) -> mujoco.MjModel:
+    xml = model_path(ROBOFLY).read_text()
+    if strips is not None:
+        if "strips=20" not in xml:
+            raise RuntimeError("robofly.xml no longer declares strips=20; update flapsim.robofly._load")
+        xml = xml.replace("strips=20", f"strips={int(strips)}")
+    model = mujoco.MjModel.from_xml_string(xml)
+    if timestep is not None:
+        model.opt.timestep = float(timestep)
+    return model
+
+
+def _servo_targets(model: mujoco.MjModel):
+    """(joint qpos address, position/velocity/acceleration actuator ids) for stroke, deviation, pitch."""
+    out = {}
+    for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch")):
+        out[key] = (int(model.jnt_qposadr[model.joint(joint).id]), model.actuator(f"{joint}_p").id,
+                    model.actuator(f"{joint}_v").id, model.actuator(f"{joint}_a").id,
+                    float(model.actuator_gear[model.actuator(f"{joint}_a").id, 0]))
+    return out
+
+
+def _drive(data, servos, pat, t):
+    """Command angle, rate and (through the armature) acceleration of each joint (joint = paper angle)."""
+    q = pat(t)
+    for key, (_, p, v, a, gear) in servos.items():
+        ang, rate, acc = q[key]
+        data.ctrl[p] = ang
+        data.ctrl[v] = rate
+        data.ctrl[a] = acc  # motor torque gear*ctrl = armature * acceleration
+    return q
+
+
+def run(
+    *,
+    components=COMPONENT_NAMES,
+    kutta_fraction: float = 1.0,
+    timing: str = "advanced",
+    cycles: float = 4.0,
+    timestep: float | None = None,
+    strips: int | None = None,
+    config: AeroConfig | None = None,
+    mujoco_fluid: bool = False,
+) -> RoboflyRun:
+    """Fly Robofly for ``cycles`` wingbeats; return the traces.
+
+    ``components`` and ``kutta_fraction`` set the model (ignored when
+    ``config`` is given).  With ``mujoco_fluid=True`` flapsim is off and
+    MuJoCo's own ellipsoid fluid model acts on the wing instead.
+    """
+    model = _load(timestep, strips)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("start").id)
+    pat = pattern(timing)
+    servos = _servo_targets(model)
+    cfg = config or AeroConfig(components=Components.only(*components), kutta_fraction=kutta_fraction)
+    wing_body = model.body("wing").id
+    probe = None
+    if mujoco_fluid:
+        model.geom_fluid[model.geom("wing").id, 0] = 1.0  # fluidshape="ellipsoid" with default coefficients
+        aero = None
+        probe = _FluidProbe(model, wing_body)
+    else:
+        aero = Aerodynamics(model, config=cfg)
+    h = model.opt.timestep
+    n = int(round(cycles / FREQUENCY_HZ / h))
+    t_out = np.empty(n)
+    lift, drag = np.empty(n), np.empty(n)
+    lift_by = {c: np.empty(n) for c in COMPONENT_NAMES}
+    drag_by = {c: np.empty(n) for c in COMPONENT_NAMES}
+    worst = 0.0
+    wall0 = time.perf_counter()
+    for i in range(n):
+        q = _drive(data, servos, pat, data.time)
+        if aero is not None:
+            aero.apply(data)
+            ws = aero.wings[0].out
+            up, H = ws.up, ws.stroke_dir
+            sgn = -1.0 if data.qvel[0] < 0.0 else 1.0
+            vec = ws.component_forces()
+            lv, dv = vec @ up, -(vec @ H) * sgn
+            for k, c in enumerate(COMPONENT_NAMES):
+                lift_by[c][i], drag_by[c][i] = lv[k], dv[k]
+            lift[i] = float(ws.force @ up)
+            drag[i] = -float(ws.force @ H) * sgn
+        else:
+            mujoco.mj_forward(model, data)
+            F = probe.force(data)
+            up = np.array([0.0, 0.0, 1.0])
+            span = data.xmat[wing_body].reshape(3, 3)[:, 1]
+            H = np.cross(up, span - (span @ up) * up)
+            H /= np.linalg.norm(H)
+            sgn = math.copysign(1.0, data.qvel[0]) if data.qvel[0] != 0.0 else 1.0
+            lift[i], drag[i] = F @ up, -(F @ H) * sgn
+        t_out[i] = data.time
+        for key, (adr, *_rest) in servos.items():
+            worst = max(worst, abs(data.qpos[adr] - q[key][0]))
+        mujoco.mj_step(model, data)
+    wall = time.perf_counter() - wall0
+    if aero is None:
+        lift_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
+        drag_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
+    return RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n)
+
+
+class _FluidProbe:
+    """MuJoCo's ellipsoid fluid force on the wing, read from a free-floating copy of it.
+
+    MuJoCo reports its fluid forces only as generalised forces; on a free
+    body set to the wing's pose and velocity they are the wing's whole wrench.
+    """
+
+    def __init__(self, model: mujoco.MjModel, body: int):
+        g = model.geom("wing").id
+        mid = int(model.geom_dataid[g])
+        adr, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
+        verts = " ".join(f"{v:.7g}" for v in model.mesh_vert[adr: adr + nv].ravel())
+        pos = " ".join(f"{v:.9g}" for v in model.geom_pos[g])
+        quat = " ".join(f"{v:.9g}" for v in model.geom_quat[g])
+        ipos = " ".join(f"{v:.9g}" for v in model.body_ipos[body])
+        iquat = " ".join(f"{v:.9g}" for v in model.body_iquat[body])
+        inertia = " ".join(f"{v:.9g}" for v in model.body_inertia[body])
+        xml = f"""<mujoco><option density="{model.opt.density}" viscosity="{model.opt.viscosity}" gravity="0 0 0"/>
+          <asset><mesh name="w" vertex="{verts}"/></asset>
+          <worldbody><body name="probe"><freejoint/>
+            <inertial pos="{ipos}" quat="{iquat}" mass="{model.body_mass[body]}" diaginertia="{inertia}"/>
+            <geom type="mesh" mesh="w" pos="{pos}" quat="{quat}" fluidshape="ellipsoid" contype="0" conaffinity="0"/>
+          </body></worldbody></mujoco>"""
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        self.data = mujoco.MjData(self.model)
+        self.body = body
+        self._main_model = model
+
+    def force(self, data: mujoco.MjData) -> np.ndarray:
+        """World-frame fluid force on the wing, N (``data`` must be forwarded)."""
+        b = self.body
+        self.data.qpos[:3] = data.xpos[b]
+        self.data.qpos[3:] = data.xquat[b]
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self._main_model, data, mujoco.mjtObj.mjOBJ_XBODY, b, vel, 1)  # local frame
+        R = data.xmat[b].reshape(3, 3)
+        self.data.qvel[:3] = R @ vel[3:]
+        self.data.qvel[3:] = vel[:3]
+        mujoco.mj_forward(self.model, self.data)
+        return self.data.qfrc_fluid[:3].copy()
+
+
+def build_up(*, timing: str = "advanced", cycles: float = 4.0, timestep: float | None = None) -> dict:
+    """Every stage of the paper's build-up: stage name -> RoboflyRun."""
+    return {name: run(components=comps, kutta_fraction=kf, timing=timing, cycles=cycles, timestep=timestep)
+            for name, (comps, kf, _) in STAGES.items()}
+
+
+def save_traces(path: Path, runs: dict) -> Path:
+    """Write every stage's lift and drag traces, total and per component, to an NPZ file."""
+    arrays = {}
+    for name, r in runs.items():
+        key = name.replace(" ", "_").replace("+", "plus").replace("/", "_")
+        arrays[f"{key}__t"] = r.t
+        arrays[f"{key}__lift"] = r.lift
+        arrays[f"{key}__drag"] = r.drag
+        for c in COMPONENT_NAMES:
+            arrays[f"{key}__lift_{c}"] = r.lift_by[c]
+            arrays[f"{key}__drag_{c}"] = r.drag_by[c]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **arrays)
+    return path
