@@ -245,11 +245,22 @@ def build_up(*, timing: str = "advanced", cycles: float = 4.0, timestep: float |
             for name, (comps, kf, _) in STAGES.items()}
 
 
+def stage_key(name: str) -> str:
+    """A stage name as an identifier: ``"+ added mass, 1/2 KJ"`` -> ``"plus_added_mass_1_2_kj"``."""
+    out = "".join(ch if ch.isalnum() else "_" for ch in name.replace("+", "plus").lower())
+    return "_".join(part for part in out.split("_") if part)
+
+
 def save_traces(path: Path, runs: dict) -> Path:
+    """Traces file keys are ``<stage_key>__t``, ``__lift``, ``__drag``, ``__lift_<component>``, ``__drag_<component>``."""
+    return _save(path, runs)
+
+
+def _save(path: Path, runs: dict) -> Path:
     """Write every stage's lift and drag traces, total and per component, to an NPZ file."""
     arrays = {}
     for name, r in runs.items():
-        key = name.replace(" ", "_").replace("+", "plus").replace("/", "_")
+        key = stage_key(name)
         arrays[f"{key}__t"] = r.t
         arrays[f"{key}__lift"] = r.lift
         arrays[f"{key}__drag"] = r.drag

@@ -258,7 +258,7 @@ class Aerodynamics:
         self.steps = 0
 
     # -- the mechanism ---------------------------------------------------------
-    def apply(self, data: mujoco.MjData, *, kinematics_ready: bool = False) -> None:
+    def apply(self, data: mujoco.MjData, *, kinematics_ready: bool = False, _in_callback: bool = False) -> None:
         """Write the wings' wrenches for the current state of ``data``.
 
         Advances the wake states if ``data.time`` is a new accepted step (see
@@ -292,7 +292,8 @@ class Aerodynamics:
             self._stab_torque = self._stab_inertia * (data.qacc[self._stab_dofs] if tc is not None else 0.0)
         self._advance(data, t, dt)
         self._t_commit = t
-        self._pending_stages = 3 if self._rk4 else 0
+        # inside mj_step with RK4 three stage calls follow (t+h/2, t+h/2, t+h); without a callback none do
+        self._pending_stages = 3 if (self._rk4 and _in_callback) else 0
         self._write(data)
 
     def step(self, data: mujoco.MjData, n: int = 1) -> None:
@@ -352,15 +353,17 @@ class Aerodynamics:
         kin = StripKinematics(u_P=u_P, u_N=u_N, beta_dot=beta_dot, u_N_dot=u_N_dot, beta_ddot=beta_ddot,
                               beta=np.full_like(u_N, beta), theta=theta, psi=psi)
         try:
-            loads = w.aero.step(w.state, kin, dt)
+            with np.errstate(over="ignore", invalid="ignore"):  # non-finite results are caught below
+                loads = w.aero.step(w.state, kin, dt)
         except ValueError as exc:
             raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: {exc}") from None
         F_N, F_P, M = loads._total
-        sN, sP = float(F_N.sum()), float(F_P.sum())
-        force = sN * E_n - sP * E_c  # F_P points to the LE (-e_c)
-        arm = P - data.xipos[w.body]
-        # sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s (the hinge moment pitches up about -E_s)
-        torque = _cross(F_N @ arm, E_n) - _cross(F_P @ arm, E_c) - float(M.sum()) * E_s
+        with np.errstate(over="ignore", invalid="ignore"):
+            sN, sP = float(F_N.sum()), float(F_P.sum())
+            force = sN * E_n - sP * E_c  # F_P points to the LE (-e_c)
+            arm = P - data.xipos[w.body]
+            # sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s (the hinge moment pitches up about -E_s)
+            torque = _cross(F_N @ arm, E_n) - _cross(F_P @ arm, E_c) - float(M.sum()) * E_s
         if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
             bad = [n for i, n in enumerate(COMPONENT_NAMES) if not np.all(np.isfinite(loads.array[i]))]
             raise NonFiniteForceError(
@@ -378,15 +381,12 @@ class Aerodynamics:
     def _check_resolution(self, t: float) -> None:
         if self._warned_resolution:
             return
-        strokes = [w.state for w in self.wings if w.state.strokes >= 3]
+        strokes = [w.state for w in self.wings if w.state.strokes >= 4]  # past any start-up transient
         if not strokes:
             return
-        st = strokes[0]
-        beat = 2.0 * (t - st.t_reversal) if st.strokes < 3 else None
-        hist = list(st.history)
-        if len(hist) == 2:
-            beat = hist[0][1] + hist[1][1]
-        if beat and beat / self._h < MIN_STEPS_PER_WINGBEAT:
+        hist = list(strokes[0].history)  # the last two strokes
+        beat = hist[0][1] + hist[1][1]
+        if beat / self._h < MIN_STEPS_PER_WINGBEAT:
             self._warned_resolution = True
             warnings.warn(
                 f"flapsim: {beat / self._h:.0f} steps per wingbeat (timestep {self._h:g} s); the aerodynamics need "
@@ -421,7 +421,7 @@ class Aerodynamics:
                 data.xfrc_applied[w.body] = 0.0
             return
         try:
-            self.apply(data, kinematics_ready=True)
+            self.apply(data, kinematics_ready=True, _in_callback=True)
         except BaseException as exc:  # never let an exception cross the C callback
             self._error = exc
             for w in self.wings:
@@ -475,6 +475,8 @@ class DmControlHook:
     Use it from an Entity or a Task::
 
         hook = DmControlHook(config=AeroConfig())
+        def initialize_episode(self, physics, random_state):
+            hook.initialize_episode(physics, random_state)
         def before_substep(self, physics, random_state):
             hook.before_substep(physics, random_state)
     """
@@ -485,9 +487,21 @@ class DmControlHook:
         self.aero: Aerodynamics | None = None
         self._model_address = None
 
+    def _bind(self, physics) -> bool:
+        model = physics.model.ptr
+        if self._model_address == model._address:
+            return False
+        self.aero = Aerodynamics(model, config=self.config, wind=self.wind)
+        self._model_address = model._address
+        return True
+
+    def initialize_episode(self, physics, random_state=None) -> None:
+        """Bind to the (possibly recompiled) model and start the wake afresh; call after the episode's state is set."""
+        if not self._bind(physics):
+            self.aero.reset()
+        physics.forward()  # the mass matrix with the stabiliser's armature
+
     def before_substep(self, physics, random_state=None) -> None:
-        model, data = physics.model.ptr, physics.data.ptr
-        if self._model_address != model._address:
-            self.aero = Aerodynamics(model, config=self.config, wind=self.wind)
-            self._model_address = model._address
-        self.aero.apply(data)
+        if self._bind(physics):
+            physics.forward()
+        self.aero.apply(physics.data.ptr)

@@ -1,0 +1,187 @@
+"""The ``flapsim`` command line.
+
+    flapsim robofly [--timing NAME] [--cycles N] [--compare mujoco-fluid] [--json] [--out DIR]
+    flapsim bench
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+
+__all__ = ["main"]
+
+
+def _progress(msg: str, quiet: bool) -> None:
+    if not quiet:
+        print(msg, file=sys.stderr, flush=True)
+
+
+def _features(runs: dict, f: float) -> dict:
+    """The behaviours the paper describes, measured on the traces (Section 9.1)."""
+    full = runs["+ added mass, 1/2 KJ"]
+    t = full.t
+    phase = t * f * 2.0  # in strokes; stroke 0 is the first
+    stroke = np.floor(phase + 1e-9).astype(int)
+    early = (phase - stroke) < 0.25  # the first quarter of each stroke, where the starting peak is
+    first = stroke == 0
+
+    def peak(y, m):
+        return float(np.max(y[m])) if np.any(m) else float("nan")
+
+    qs, qsp = runs["quasi-steady"].lift, runs["+ Polhamus"].lift
+    near_reversal = np.abs(phase - np.round(phase)) < 0.12
+    later = [peak(full.lift, early & (stroke == k)) for k in range(1, int(stroke.max()) + 1)]
+    return {
+        "quasi_steady_over_measured": runs["quasi-steady"].mean_lift / 0.40,
+        "rotation_peak_lift_N": {"quasi-steady": peak(qs, near_reversal), "+ Polhamus": peak(qsp, near_reversal)},
+        "wagner_mean_lift_N": float(np.mean(full.lift_by["wagner"])),
+        "secondary_wake_first_stroke_max_abs_N": float(np.max(np.abs(full.lift_by["kussner"][first]))),
+        "first_stroke_early_peak_over_later": peak(full.lift, early & first) / float(np.mean(later)),
+    }
+
+
+def _plot(path: Path, runs: dict) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
+    for name, r in runs.items():
+        axes[0].plot(r.t, r.lift, lw=1.0, label=name)
+        axes[1].plot(r.t, r.drag, lw=1.0, label=name)
+    axes[0].axhline(0.40, color="k", ls=":", label="measured mean 0.40 N")
+    axes[1].axhline(0.60, color="k", ls=":", label="measured mean 0.60 N")
+    axes[0].set_ylabel("lift F_V (N)")
+    axes[1].set_ylabel("drag, opposing motion (N)")
+    axes[1].set_xlabel("time (s)")
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[0].set_title("Robofly, indicial-Polhamus build-up (flapsim)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def cmd_robofly(args) -> int:
+    from . import robofly
+    from .kinematics import ROTATION_TIMINGS
+
+    quiet = args.json
+    runs = {}
+    wall_all = time.perf_counter()
+    for name, (comps, kf, _) in robofly.STAGES.items():
+        _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
+        runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=args.cycles,
+                                 timestep=args.timestep)
+    fluid = None
+    if args.compare == "mujoco-fluid":
+        _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
+        fluid = robofly.run(mujoco_fluid=True, timing=args.timing, cycles=args.cycles, timestep=args.timestep)
+    wall_all = time.perf_counter() - wall_all
+    best = runs["+ added mass, 1/2 KJ"]
+    out = Path(args.out)
+    traces = robofly.save_traces(out / "robofly_traces.npz", {**runs, **({"mujoco fluid": fluid} if fluid else {})})
+    png = _plot(out / "robofly_lift_drag.png", runs)
+    dur, start = ROTATION_TIMINGS[args.timing]
+    steps_per_beat = 1.0 / (robofly.FREQUENCY_HZ * (best.t[1] - best.t[0]))
+    result = {
+        "flapsim_version": __version__,
+        "timing": args.timing,
+        "flip_duration_cycles": dur,
+        "flip_start_cycles": start,
+        "cycles": args.cycles,
+        "steps_per_wingbeat": round(steps_per_beat, 1),
+        "mean_lift_N": best.mean_lift,
+        "mean_drag_N": best.mean_drag,
+        "measured_mean_lift_N": robofly.MEASURED_LIFT_N,
+        "measured_mean_drag_N": robofly.MEASURED_DRAG_N,
+        "paper_mean_lift_N": 0.37,
+        "paper_mean_drag_N": 1.00,
+        "lift_error_vs_measured": best.mean_lift / robofly.MEASURED_LIFT_N - 1.0,
+        "stages": {n: {"mean_lift_N": r.mean_lift, "mean_drag_N": r.mean_drag, "wall_s": r.wall_s}
+                   for n, r in runs.items()},
+        "features": _features(runs, robofly.FREQUENCY_HZ),
+        "servo_tracking_max_error_deg": max(r.tracking_deg for r in runs.values()),
+        "wall_s": best.wall_s,
+        "wall_all_stages_s": wall_all,
+        "traces": str(traces),
+        "figure": str(png) if png else None,
+    }
+    if fluid is not None:
+        result["mujoco_fluid"] = {"mean_lift_N": fluid.mean_lift, "mean_drag_N": fluid.mean_drag}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"Robofly (paper Sections 8-9): {args.timing} rotation (flip over {dur:g} of a cycle, starting "
+          f"{start:+g} from reversal), {args.cycles:g} cycles, {steps_per_beat:.0f} steps per wingbeat")
+    print(f"{'stage':<24}{'lift N':>9}{'drag N':>9}   the paper (Section 9)")
+    for name, (_, _, words) in robofly.STAGES.items():
+        r = runs[name]
+        print(f"{name:<24}{r.mean_lift:9.3f}{r.mean_drag:9.3f}   {words}")
+    if fluid is not None:
+        print(f"{'MuJoCo ellipsoid fluid':<24}{fluid.mean_lift:9.3f}{fluid.mean_drag:9.3f}   "
+              "(flapsim off: what MuJoCo alone gives)")
+    print(f"{'measured (Dickinson)':<24}{0.40:9.2f}{0.60:9.2f}")
+    print(f"{'the paper model':<24}{0.37:9.2f}{1.00:9.2f}")
+    feat = result["features"]
+    print(f"full model, 1/2 Kutta-Joukowski added mass: lift {best.mean_lift:.3f} N "
+          f"({100 * result['lift_error_vs_measured']:+.1f} % vs measured), drag {best.mean_drag:.3f} N "
+          f"({100 * (best.mean_drag / 0.60 - 1):+.1f} %)")
+    print(f"rotation lift peak: {feat['rotation_peak_lift_N']['quasi-steady']:.2f} N quasi-steady, "
+          f"{feat['rotation_peak_lift_N']['+ Polhamus']:.2f} N with Polhamus; "
+          f"secondary wake in the first stroke: {feat['secondary_wake_first_stroke_max_abs_N']:.1g} N; "
+          f"first stroke's starting peak / later ones: {feat['first_stroke_early_peak_over_later']:.2f}")
+    print(f"servo tracking: max error {result['servo_tracking_max_error_deg']:.3f} deg")
+    print(f"wall: {best.wall_s:.2f} s for the {args.cycles:g}-cycle full-model run "
+          f"({wall_all:.1f} s for every stage)")
+    print(f"traces: {traces}" + (f"; figure: {png}" if png else " (install matplotlib for a figure)"))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
+def main(argv=None) -> int:
+    from .kinematics import ROTATION_TIMINGS
+
+    p = argparse.ArgumentParser(prog="flapsim", description="The indicial-Polhamus aerodynamics in MuJoCo")
+    p.add_argument("--version", action="version", version=f"flapsim {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("robofly", help="the paper's Robofly validation, stage by stage")
+    r.add_argument("--timing", choices=sorted(ROTATION_TIMINGS), default="advanced",
+                   help="rotation timing of Sane & Dickinson 2001 (default: advanced, as the paper's data)")
+    r.add_argument("--cycles", type=float, default=4.0, help="wingbeats to fly (default 4, the paper's 8 strokes)")
+    r.add_argument("--timestep", type=float, default=None, help="MuJoCo timestep, s (default: the model's 6 ms)")
+    r.add_argument("--compare", choices=["mujoco-fluid"], default=None,
+                   help="also fly the wing with MuJoCo's built-in ellipsoid fluid model instead of flapsim")
+    r.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    r.add_argument("--out", default="out/robofly", help="folder for the traces (NPZ) and figure (PNG)")
+    r.set_defaults(func=cmd_robofly)
+    b = sub.add_parser("bench", help="time the aerodynamics per step, side by side")
+    b.add_argument("--repeats", type=int, default=5)
+    b.set_defaults(func=cmd_bench)
+    args = p.parse_args(argv)
+    if getattr(args, "cycles", 1.0) <= 0 or not math.isfinite(getattr(args, "cycles", 1.0)):
+        p.error("--cycles must be a positive number")
+    if getattr(args, "timestep", None) is not None and not (args.timestep > 0):
+        p.error("--timestep must be a positive number of seconds")
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""The Robofly validation (paper Sections 8-10) in MuJoCo, stage by stage."""
+
+import json
+
+import numpy as np
+import pytest
+
+from flapsim import robofly
+from flapsim.cli import main
+
+F = robofly.FREQUENCY_HZ
+
+
+@pytest.fixture(scope="module")
+def stages():
+    return robofly.build_up()
+
+
+def test_full_model_mean_lift_is_within_15_percent_of_the_measurement(stages):
+    """Measured mean lift 0.40 N (paper Section 9.1); the acceptance margin is 15 %."""
+    best = stages["+ added mass, 1/2 KJ"]
+    assert best.mean_lift == pytest.approx(robofly.MEASURED_LIFT_N, rel=0.15)
+    assert best.steps == round(4 / F / 0.006)
+
+
+def test_stage_by_stage_behaviour_matches_the_paper(stages):
+    lift = {k: r.mean_lift for k, r in stages.items()}
+    # quasi-steady overpredicts by about a factor of two (Section 9.1, Fig. 9)
+    assert 1.5 < lift["quasi-steady"] / robofly.MEASURED_LIFT_N < 2.5
+    # Polhamus cancels the lift peak at rotation (Figs. 9-11): compare peaks near reversal
+    t = stages["quasi-steady"].t
+    phase = t * F * 2
+    near_rev = np.abs(phase - np.round(phase)) < 0.12
+    peak_qs = stages["quasi-steady"].lift[near_rev].max()
+    peak_p = stages["+ Polhamus"].lift[near_rev].max()
+    assert peak_p < 0.6 * peak_qs
+    # ... and changes the mid-stroke lift little (the wing is at 45 deg)
+    mid = np.abs(phase - np.floor(phase) - 0.5) < 0.1
+    qs_mid, p_mid = stages["quasi-steady"].lift[mid].mean(), stages["+ Polhamus"].lift[mid].mean()
+    assert abs(p_mid / qs_mid - 1) < 0.15
+    # the primary wake lowers the lift and delays it: lift grows through the translation (Fig. 13)
+    assert lift["+ primary wake"] < 0.85 * lift["+ Polhamus"]
+    wag = stages["+ primary wake"]
+    later = phase >= 1
+    early_half = later & ((phase % 1) > 0.25) & ((phase % 1) < 0.45)
+    late_half = later & ((phase % 1) > 0.55) & ((phase % 1) < 0.75)
+    assert wag.lift[late_half].mean() > wag.lift[early_half].mean()
+    # the secondary wake lowers mid-stroke lift, and is exactly zero in the first stroke (Fig. 14)
+    assert lift["+ secondary wake"] < lift["+ primary wake"]
+    first = phase < 1
+    assert not np.any(stages["+ secondary wake"].lift_by["kussner"][first])
+    assert np.any(stages["+ secondary wake"].lift_by["kussner"][~first])
+    # the Kutta-Joukowski added mass integrates to zero over the cycles: 1/2 of it changes the mean little
+    assert abs(lift["+ added mass, 1/2 KJ"] - lift["+ added mass"]) < 0.01 * lift["+ added mass"]
+
+
+def test_servos_track_the_commanded_kinematics(stages):
+    assert max(r.tracking_deg for r in stages.values()) < 0.5
+
+
+def test_converged_in_timestep_and_strips(stages):
+    """Halving the timestep or doubling the strips moves the mean lift by less than 1 %."""
+    base = stages["+ added mass"].mean_lift
+    fine = robofly.run(timestep=0.003).mean_lift
+    strips = robofly.run(strips=40).mean_lift
+    assert fine == pytest.approx(base, rel=0.01)
+    assert strips == pytest.approx(base, rel=0.01)
+
+
+def test_mujoco_fluid_comparison_runs_on_the_same_kinematics():
+    r = robofly.run(mujoco_fluid=True, cycles=1)
+    assert np.all(np.isfinite(r.lift)) and np.all(np.isfinite(r.drag))
+    assert r.tracking_deg < 0.5
+    assert abs(r.mean_drag) > 0  # MuJoCo's ellipsoid model does push on the wing
+
+
+def test_cli_json(tmp_path, capsys):
+    assert main(["robofly", "--json", "--cycles", "1", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("mean_lift_N", "mean_drag_N", "measured_mean_lift_N", "measured_mean_drag_N", "stages", "wall_s"):
+        assert key in out
+    assert set(out["stages"]) == set(robofly.STAGES)
+    assert out["measured_mean_lift_N"] == 0.40 and out["measured_mean_drag_N"] == 0.60
+    traces = np.load(tmp_path / "robofly_traces.npz")
+    # the traces file holds the same numbers as the summary, per component too
+    assert float(np.mean(traces["plus_added_mass_1_2_kj__lift"])) == pytest.approx(out["mean_lift_N"], rel=1e-12)
+    parts = sum(traces[f"plus_added_mass_1_2_kj__lift_{c}"] for c in robofly.COMPONENT_NAMES)
+    np.testing.assert_allclose(parts, traces["plus_added_mass_1_2_kj__lift"], rtol=1e-9, atol=1e-12)
+
+
+def test_cli_rejects_bad_arguments(capsys):
+    with pytest.raises(SystemExit):
+        main(["robofly", "--timing", "sideways"])
+    with pytest.raises(SystemExit):
+        main(["robofly", "--cycles", "-1"])
+    assert "cycles" in capsys.readouterr().err
