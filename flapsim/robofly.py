@@ -44,12 +44,16 @@ STAGES = {
 PAPER_MEAN = {"+ secondary wake": (0.37, None), "+ added mass": (0.37, 1.00), "+ added mass, 1/2 KJ": (0.37, None)}
 
 
-def pattern(timing: str = "advanced") -> WingbeatPattern:
-    """The Robofly wingbeat: 0.168 Hz, +-80 deg near-triangular stroke, 45 deg, a named rotation timing."""
+def pattern(timing: str = "advanced", start_phase: float = 0.0) -> WingbeatPattern:
+    """The Robofly wingbeat: 0.168 Hz, +-80 deg near-triangular stroke, 45 deg, a named rotation timing.
+
+    ``start_phase`` is the cycle fraction at t = 0 (0: the rear reversal).
+    """
     return WingbeatPattern(
         FREQUENCY_HZ,
         StrokeShape(STROKE_AMPLITUDE, sharpness=STROKE_SHARPNESS),
         PitchShape.timing(timing, ALPHA),
+        phase=start_phase,
     )
 
 
@@ -135,18 +139,24 @@ def run(
     strips: int | None = None,
     config: AeroConfig | None = None,
     mujoco_fluid: bool = False,
+    start_phase: float = 0.0,
 ) -> RoboflyRun:
     """Fly Robofly for ``cycles`` wingbeats; return the traces.
 
     ``components`` and ``kutta_fraction`` set the model (ignored when
     ``config`` is given).  With ``mujoco_fluid=True`` flapsim is off and
     MuJoCo's own ellipsoid fluid model acts on the wing instead.
+    ``start_phase`` (cycle fraction) starts the run elsewhere than at the
+    rear reversal: the joints start on the pattern, angle and rate.
     """
     model = _load(timestep, strips)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("start").id)
-    pat = pattern(timing)
+    pat = pattern(timing, start_phase)
     servos = _servo_targets(model)
+    q0 = pat(0.0)
+    for key, (adr, *_r) in servos.items():
+        data.qpos[adr], data.qvel[adr] = q0[key][0], q0[key][1]
     cfg = config or AeroConfig(components=Components.only(*components), kutta_fraction=kutta_fraction)
     wing_body = model.body("wing").id
     probe = None

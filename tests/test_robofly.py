@@ -94,3 +94,9 @@ def test_cli_rejects_bad_arguments(capsys):
     with pytest.raises(SystemExit):
         main(["robofly", "--cycles", "-1"])
     assert "cycles" in capsys.readouterr().err
+
+
+def test_a_run_can_start_elsewhere_in_the_cycle():
+    r = robofly.run(start_phase=-0.04, cycles=0.3)
+    assert r.tracking_deg < 0.5  # the joints start on the pattern, angle and rate
+    assert abs(r.lift[0]) > 0  # mid-flip: the impulsive start has a force to act on
