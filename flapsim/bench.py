@@ -6,7 +6,9 @@ the machine's load affects the compared runs alike.  Printed:
 * the Robofly servo loop without aerodynamics and the Robofly run with flapsim,
   per step, and their ratio;
 * the core alone (``WingAero.step``) per step for 10, 20 and 40 strips;
-* the 4-cycle Robofly run's wall time against its simulated time.
+* the 4-cycle Robofly run's wall time against its simulated time;
+* the same run with a Rerun recording of every step, and the recording's
+  share of the simulation's wall time (the goal: under 25 %).
 """
 
 from __future__ import annotations
@@ -60,7 +62,12 @@ def measure(repeats: int = 5, steps: int = 2000) -> dict:
 
     xml = model_path(robofly.ROBOFLY).read_text()
     model = mujoco.MjModel.from_xml_string(xml)
-    samples: dict[str, list[float]] = {k: [] for k in ("bare", "flapsim", "core10", "core20", "core40", "robofly")}
+    import tempfile
+    from pathlib import Path
+
+    samples: dict[str, list[float]] = {k: [] for k in ("bare", "flapsim", "core10", "core20", "core40", "robofly",
+                                                        "recorded", "share")}
+    tmp = Path(tempfile.mkdtemp(prefix="flapsim-bench-"))
     for _ in range(repeats):  # interleaved: each repetition measures everything once
         samples["bare"].append(_bare(model, steps))
         for n in (10, 20, 40):
@@ -68,6 +75,9 @@ def measure(repeats: int = 5, steps: int = 2000) -> dict:
         r = robofly.run()
         samples["robofly"].append(r.wall_s)
         samples["flapsim"].append(r.wall_s / r.steps)
+        rec = robofly.run(rrd=tmp / "bench.rrd")
+        samples["recorded"].append(rec.wall_s)
+        samples["share"].append(rec.recorder_s / (rec.wall_s - rec.recorder_s))
     med = {k: statistics.median(v) for k, v in samples.items()}
     med["sim_s"] = 4 / robofly.FREQUENCY_HZ
     med["repeats"] = repeats
@@ -86,4 +96,7 @@ def main(args) -> int:
               f"ratio {med[f'core{n}'] / med['core20']:.2f}x 20 strips")
     print(f"Robofly 4-cycle run: {med['robofly']:.2f} s wall for {med['sim_s']:.1f} s simulated "
           f"({med['sim_s'] / med['robofly']:.0f}x real time)")
+    print(f"  with a Rerun recording of every step: {med['recorded']:.2f} s "
+          f"(ratio {med['recorded'] / med['robofly']:.2f}x); logging {100 * med['share']:.0f} % of the "
+          "simulation's wall time (goal < 25 %)")
     return 0

@@ -85,6 +85,11 @@ def cmd_robofly(args) -> int:
         _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
         runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=args.cycles,
                                  timestep=args.timestep)
+    record = None
+    if args.rrd:
+        _progress(f"[flapsim robofly] recording the full model (1/2 KJ) to {args.rrd}", quiet)
+        record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=args.cycles, timestep=args.timestep,
+                             rrd=args.rrd, rrd_every=args.rrd_every, rrd_strip_arrows=args.strip_arrows)
     fluid = None
     if args.compare == "mujoco-fluid":
         _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
@@ -121,6 +126,10 @@ def cmd_robofly(args) -> int:
     }
     if fluid is not None:
         result["mujoco_fluid"] = {"mean_lift_N": fluid.mean_lift, "mean_drag_N": fluid.mean_drag}
+    if record is not None:
+        sim_wall = record.wall_s - record.recorder_s
+        result["rrd"] = {"path": str(args.rrd), "logging_s": record.recorder_s, "simulation_s": sim_wall,
+                         "logging_share_of_simulation": record.recorder_s / sim_wall}
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -147,6 +156,11 @@ def cmd_robofly(args) -> int:
     print(f"wall: {best.wall_s:.2f} s for the {args.cycles:g}-cycle full-model run "
           f"({wall_all:.1f} s for every stage)")
     print(f"traces: {traces}" + (f"; figure: {png}" if png else " (install matplotlib for a figure)"))
+    if record is not None:
+        r = result["rrd"]
+        print(f"rerun recording: {args.rrd} (open it with: rerun {args.rrd}); logging took "
+              f"{r['logging_s']:.2f} s, {100 * r['logging_share_of_simulation']:.0f} % of the simulation's "
+              f"{r['simulation_s']:.2f} s")
     return 0
 
 
@@ -171,6 +185,10 @@ def main(argv=None) -> int:
                    help="also fly the wing with MuJoCo's built-in ellipsoid fluid model instead of flapsim")
     r.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     r.add_argument("--out", default="out/robofly", help="folder for the traces (NPZ) and figure (PNG)")
+    r.add_argument("--rrd", default=None, help="write a Rerun recording of the full-model run to this .rrd file")
+    r.add_argument("--rrd-every", type=int, default=1,
+                   help="log every N-th step to the recording (reversals are always logged; default 1)")
+    r.add_argument("--strip-arrows", action="store_true", help="draw one force arrow per strip in the recording")
     r.set_defaults(func=cmd_robofly)
     b = sub.add_parser("bench", help="time the aerodynamics per step, side by side")
     b.add_argument("--repeats", type=int, default=5)
@@ -178,6 +196,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if getattr(args, "cycles", 1.0) <= 0 or not math.isfinite(getattr(args, "cycles", 1.0)):
         p.error("--cycles must be a positive number")
+    if getattr(args, "rrd_every", 1) < 1:
+        p.error("--rrd-every must be an integer >= 1")
     if getattr(args, "timestep", None) is not None and not (args.timestep > 0):
         p.error("--timestep must be a positive number of seconds")
     return args.func(args)

@@ -84,8 +84,7 @@ class RoboflyRun:
     tracking_deg: float
     wall_s: float
     steps: int
-    fluid_lift: np.ndarray | None = None
-    fluid_drag: np.ndarray | None = None
+    recorder_s: float = 0.0
 
     @property
     def mean_lift(self) -> float:
@@ -140,6 +139,9 @@ def run(
     config: AeroConfig | None = None,
     mujoco_fluid: bool = False,
     start_phase: float = 0.0,
+    rrd: str | Path | None = None,
+    rrd_every: int = 1,
+    rrd_strip_arrows: bool = False,
 ) -> RoboflyRun:
     """Fly Robofly for ``cycles`` wingbeats; return the traces.
 
@@ -148,6 +150,8 @@ def run(
     MuJoCo's own ellipsoid fluid model acts on the wing instead.
     ``start_phase`` (cycle fraction) starts the run elsewhere than at the
     rear reversal: the joints start on the pattern, angle and rate.
+    ``rrd`` writes a Rerun recording of the run there (every ``rrd_every``-th
+    step, reversals always); the run's ``recorder_s`` is the time spent in it.
     """
     model = _load(timestep, strips)
     data = mujoco.MjData(model)
@@ -166,6 +170,17 @@ def run(
         probe = _FluidProbe(model, wing_body)
     else:
         aero = Aerodynamics(model, config=cfg)
+    recorder = None
+    if rrd is not None:
+        if aero is None:
+            raise ValueError("a Rerun recording needs flapsim's aerodynamics (not mujoco_fluid)")
+        from .viz.recorder import RerunRecorder
+
+        recorder = RerunRecorder(rrd, aero, model_file=str(model_path(ROBOFLY)), every=rrd_every,
+                                 strip_arrows=rrd_strip_arrows,
+                                 scenario={"case": "robofly", "timing": timing, "cycles": cycles,
+                                           "components": list(cfg.components.enabled()),
+                                           "kutta_fraction": cfg.kutta_fraction, "start_phase": start_phase})
     h = model.opt.timestep
     n = int(round(cycles / FREQUENCY_HZ / h))
     t_out = np.empty(n)
@@ -174,8 +189,33 @@ def run(
     drag_by = {c: np.empty(n) for c in COMPONENT_NAMES}
     worst = 0.0
     wall0 = time.perf_counter()
+    try:
+        worst = _loop(n, data, model, servos, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by)
+    except BaseException:
+        if recorder is not None:
+            recorder.close({"status": "failed", "sim_time_s": float(data.time)})
+        raise
+    wall = time.perf_counter() - wall0
+    if aero is None:
+        lift_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
+        drag_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
+    out = RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n)
+    if recorder is not None:
+        out.recorder_s = recorder.wall_s
+        recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,
+                        "measured_mean_lift_N": MEASURED_LIFT_N, "measured_mean_drag_N": MEASURED_DRAG_N,
+                        "servo_tracking_max_error_deg": out.tracking_deg, "wall_s": wall,
+                        "recorder_share_of_wall": recorder.wall_s / wall})
+    return out
+
+
+def _loop(n, data, model, servos, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
+    worst = 0.0
     for i in range(n):
         q = _drive(data, servos, pat, data.time)
+        if recorder is not None:
+            recorder.log_scalars("commanded_deg", [math.degrees(q[k][0]) for k in ("theta", "psi", "beta")],
+                                 names=["theta", "psi", "beta"])
         if aero is not None:
             aero.apply(data)
             ws = aero.wings[0].out
@@ -200,11 +240,7 @@ def run(
         for key, (adr, *_rest) in servos.items():
             worst = max(worst, abs(data.qpos[adr] - q[key][0]))
         mujoco.mj_step(model, data)
-    wall = time.perf_counter() - wall0
-    if aero is None:
-        lift_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
-        drag_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
-    return RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n)
+    return worst
 
 
 class _FluidProbe:

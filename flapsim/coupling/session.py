@@ -178,6 +178,7 @@ class Aerodynamics:
         self._warned_resolution = False
         self.steps = 0
         self._init_reference()
+        self._observers: list = []
         self._stab_dofs = np.zeros(0, dtype=int)
         self._stab_inertia = np.zeros(0)
         self._stab_torque = np.zeros(0)
@@ -238,6 +239,17 @@ class Aerodynamics:
         self._stab_torque = np.zeros(len(dofs))
         m.dof_armature[self._stab_dofs] += self._stab_inertia
 
+    def add_observer(self, fn: Callable[["Aerodynamics", mujoco.MjData], None]) -> None:
+        """Call ``fn(aero, data)`` after every accepted step's loads are computed (for logging).
+
+        ``data`` then holds the state the loads belong to, whichever way in
+        (explicit step, callback, dm_control) drives the simulation.
+        """
+        self._observers.append(fn)
+
+    def remove_observer(self, fn) -> None:
+        self._observers.remove(fn)
+
     @property
     def wing_names(self) -> list[str]:
         return [w.name for w in self.wings]
@@ -295,6 +307,8 @@ class Aerodynamics:
         # inside mj_step with RK4 three stage calls follow (t+h/2, t+h/2, t+h); without a callback none do
         self._pending_stages = 3 if (self._rk4 and _in_callback) else 0
         self._write(data)
+        for fn in self._observers:
+            fn(self, data)
 
     def step(self, data: mujoco.MjData, n: int = 1) -> None:
         """Advance the simulation by ``n`` steps of ``mj_step`` with the aerodynamics applied."""

@@ -1,0 +1,452 @@
+"""Rerun recordings of flapsim runs, logged in columns.
+
+:class:`RerunRecorder` watches an :class:`~flapsim.coupling.Aerodynamics`
+(it is called after every accepted step, whichever way in drives the
+simulation) and writes an ``.rrd`` file that shows:
+
+* ``world/bodies/*``: every body with its MJCF geoms, and each wing's declared
+  planform as a mesh, moving with the simulation;
+* ``world/forces/<wing>/<component>``: an arrow per load component and the
+  total, drawn at the point where it acts; per-strip arrows as an option;
+* ``world/tip/<wing>`` the wing tip, ``world/tip_path/<wing>`` its path over
+  the last stroke; ``world/wake/<wing>``: the secondary-wake filaments at two
+  radii, redrawn at each reversal (they move down by u_i T/2 each time);
+* ``plots/<wing>/lift``, ``plots/<wing>/drag``: every component and the total,
+  N; ``plots/<wing>/angles`` (deg), ``plots/<wing>/wake`` (downwash, m/s; distance
+  since reversal, semichords; strokes); ``plots/<name>`` for anything the caller adds;
+* a default blueprint: the 3D view beside the plots, on the ``sim_time`` timeline;
+* ``info`` (model, scenario, flapsim version) and, at the end, the summary.
+
+Values are buffered in numpy arrays and sent with ``send_columns`` every
+``batch`` (default 1024) logged steps and at every stroke reversal, followed by a flush: a run that fails or is killed
+leaves a readable file with everything up to the last flush.  Rerun is
+imported only when a recorder is made.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .. import __version__
+from ..aero import COMPONENT_NAMES
+
+__all__ = ["RerunRecorder"]
+
+SERIES = COMPONENT_NAMES + ("total",)
+COLORS = {
+    "quasi_steady": (31, 119, 180), "polhamus": (255, 127, 14), "wagner": (44, 160, 44), "kussner": (214, 39, 40),
+    "added_mass_dirichlet": (148, 103, 189), "added_mass_kutta": (140, 86, 75), "total": (20, 20, 20),
+}
+
+
+def _quat_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    return q_wxyz[..., [1, 2, 3, 0]]
+
+
+class RerunRecorder:
+    """Record a flapsim run to a Rerun file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.rrd`` file to write (its folder is created).
+    aero : flapsim.coupling.Aerodynamics
+        The coupling to watch; the recorder registers itself as its observer.
+    model_file : str, optional
+        Shown in the metadata.
+    scenario : dict, optional
+        Anything describing the run (JSON-able), shown in the metadata.
+    every : int
+        Log every ``every``-th accepted step (>= 1); steps with a stroke
+        reversal are always logged.
+    strip_arrows : bool
+        Also draw one arrow per strip (the total load of that strip).
+    batch : int
+        Logged steps per send and flush (>= 1).
+    force_scale : float, optional
+        Arrow length per newton, m/N.  Default: chosen from the first batch so
+        that the largest total force is drawn half a wing long.
+    """
+
+    def __init__(self, path, aero, *, model_file: str | None = None, scenario: dict | None = None, every: int = 1,
+                 strip_arrows: bool = False, batch: int = 1024, force_scale: float | None = None,
+                 application_id: str = "flapsim"):
+        import rerun as rr
+        import rerun.blueprint as rrb
+
+        if isinstance(every, bool) or int(every) != every or every < 1:
+            raise ValueError(f"every must be an integer >= 1 (log every N-th step), got {every!r}")
+        if isinstance(batch, bool) or int(batch) != batch or batch < 1:
+            raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        if force_scale is not None and not (math.isfinite(force_scale) and force_scale > 0):
+            raise ValueError(f"force_scale must be a positive length per force, m/N, got {force_scale!r}")
+        self.rr = rr
+        self.aero = aero
+        self.model = aero.model
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.every = int(every)
+        self.batch = int(batch)
+        self.strip_arrows = bool(strip_arrows)
+        self.force_scale = force_scale
+        self._wall = 0.0  # seconds spent logging steps and flushing
+        self.setup_s = 0.0  # seconds spent starting the recording (import, static scene)
+        self._count = 0  # accepted steps seen
+        self._rows = 0  # rows buffered
+        self._logged = 0
+        self._closed = False
+        self._extra: dict[str, list] = {}
+        self._extra_names: dict[str, tuple] = {}
+
+        t0 = time.perf_counter()
+        self.rec = rr.RecordingStream(application_id)
+        m = self.model
+        self._bodies = [b for b in range(1, m.nbody) if self._has_visual(b) or b in {w.body for w in aero.wings}]
+        self._body_path = {b: f"world/bodies/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or b}"
+                           for b in self._bodies}
+        self.rec.save(str(self.path), default_blueprint=self._blueprint(rrb))
+        self._static_scene()
+        info = {"flapsim": __version__, "model_file": model_file, "wings": aero.wing_names,
+                "rho_kg_m3": aero.rho, "timestep_s": float(m.opt.timestep), "log_every": self.every,
+                "scenario": scenario or {}}
+        self._info, self._summary = info, None
+        self._log_info()
+        self.rec.send_property("flapsim", rr.AnyValues(**{k: json.dumps(v, default=str) for k, v in info.items()}))
+        self._alloc()
+        self._tip_local = {w.name: w.decl.origin + w.decl.wing.R * w.e_s for w in aero.wings}
+        aero.add_observer(self._on_step)
+        self.setup_s = time.perf_counter() - t0
+
+    # -- set-up ---------------------------------------------------------------
+    def _log_info(self) -> None:
+        self.rec.log("info", self.rr.TextDocument(self._info_text(), media_type=self.rr.MediaType.MARKDOWN),
+                     static=True)
+
+    def _has_visual(self, b) -> bool:
+        m = self.model
+        return any(int(m.geom_bodyid[g]) == b and int(m.geom_type[g]) != int(mujoco.mjtGeom.mjGEOM_PLANE)
+                   for g in range(m.ngeom))
+
+    def _blueprint(self, rrb):
+        plots = []
+        for w in self.aero.wings:
+            plots += [rrb.TimeSeriesView(origin=f"/plots/{w.name}/lift", name=f"{w.name}: lift (N)"),
+                      rrb.TimeSeriesView(origin=f"/plots/{w.name}/drag", name=f"{w.name}: drag, opposing motion (N)")]
+        names = [w.name for w in self.aero.wings]
+        plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names]
+                                        + ["/plots/extra/**"], name="angles (deg) and commands"))
+        plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/wake" for n in names],
+                                        name="wake: u_i (m/s), s (100 semichords), strokes (10s)"))
+        # look at the wings from a quarter of the way round, about 3 wing lengths away
+        m, d = self.model, mujoco.MjData(self.model)
+        mujoco.mj_kinematics(m, d)
+        w0 = self.aero.wings[0]
+        target = d.xpos[w0.body] + d.xmat[w0.body].reshape(3, 3) @ w0.decl.origin
+        span = max(w.decl.wing.R for w in self.aero.wings)
+        eye = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=target + span * np.array([1.3, -1.6, 1.0]),
+                                look_target=target - np.array([0.0, 0.0, 0.3 * span]), eye_up=[0.0, 0.0, 1.0],
+                                tracking_entity=self._tracked())
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Vertical(rrb.Spatial3DView(origin="/world", name="vehicle and forces", eye_controls=eye),
+                             rrb.TextDocumentView(origin="/info", contents="/info", name="run"), row_shares=[4, 1]),
+                rrb.Vertical(*plots),
+                column_shares=[3, 2],
+            ),
+            rrb.TimePanel(timeline="sim_time"),
+            collapse_panels=True,
+        )
+
+    def _tracked(self):
+        """The entity the 3D camera follows: the body with a free joint, if any (a flying vehicle)."""
+        m = self.model
+        for j in range(m.njnt):
+            if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_FREE):
+                b = int(m.jnt_bodyid[j])
+                return f"/world/bodies/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or b}"
+        return None
+
+    def _info_text(self) -> str:
+        parts = ["```json\n" + json.dumps(self._info, indent=2, default=str) + "\n```"]
+        if self.force_scale is not None:
+            parts.append(f"Force arrows: {self.force_scale:g} m per N.")
+        if self._summary:
+            parts.append("Summary:\n```json\n" + json.dumps(self._summary, indent=2, default=str) + "\n```")
+        return "\n\n".join(parts)
+
+    def _static_scene(self) -> None:
+        rr, m = self.rr, self.model
+        G = mujoco.mjtGeom
+        wing_bodies = {w.body for w in self.aero.wings}
+        for g in range(m.ngeom):
+            b = int(m.geom_bodyid[g])
+            if b not in self._body_path:
+                continue
+            kind = int(m.geom_type[g])
+            if b in wing_bodies and kind == int(G.mjGEOM_MESH):
+                continue  # the declared planform is drawn instead
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            path = f"{self._body_path[b]}/geoms/{name}"
+            size, color = m.geom_size[g], (np.asarray(m.geom_rgba[g]) * 255).astype(np.uint8)
+            self.rec.log(path, rr.Transform3D(translation=m.geom_pos[g], quaternion=_quat_xyzw(m.geom_quat[g])),
+                         static=True)
+            if kind == int(G.mjGEOM_BOX):
+                arch = rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid")
+            elif kind in (int(G.mjGEOM_SPHERE), int(G.mjGEOM_ELLIPSOID)):
+                hs = [size[0]] * 3 if kind == int(G.mjGEOM_SPHERE) else size
+                arch = rr.Ellipsoids3D(half_sizes=[hs], colors=[color], fill_mode="solid")
+            elif kind == int(G.mjGEOM_CYLINDER):
+                arch = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color], fill_mode="solid")
+            elif kind == int(G.mjGEOM_CAPSULE):
+                arch = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                                     colors=[color], fill_mode="solid")
+            elif kind == int(G.mjGEOM_MESH):
+                mid = int(m.geom_dataid[g])
+                va, vn = int(m.mesh_vertadr[mid]), int(m.mesh_vertnum[mid])
+                fa, fn = int(m.mesh_faceadr[mid]), int(m.mesh_facenum[mid])
+                arch = rr.Mesh3D(vertex_positions=m.mesh_vert[va:va + vn], triangle_indices=m.mesh_face[fa:fa + fn],
+                                 albedo_factor=color)
+            else:
+                continue
+            self.rec.log(path, arch, static=True)
+        for w in self.aero.wings:
+            pf = w.decl.wing.planform
+            r = np.linspace(max(pf.r_root, w.decl.wing.r_active * 0 + pf.r_root), pf.R, 40)
+            le, te = np.asarray(pf.x_le(r)), np.asarray(pf.x_te(r))
+            pts = np.concatenate([w.decl.origin + r[:, None] * w.e_s + le[:, None] * w.e_c,
+                                  w.decl.origin + r[:, None] * w.e_s + te[:, None] * w.e_c])
+            n = r.size
+            tri = []
+            for i in range(n - 1):
+                tri += [[i, i + 1, n + i], [i + 1, n + i + 1, n + i]]
+            self.rec.log(f"{self._body_path[w.body]}/planform",
+                         rr.Mesh3D(vertex_positions=pts, triangle_indices=np.array(tri, dtype=np.uint32),
+                                   albedo_factor=[225, 205, 130, 200]), static=True)
+            inactive = w.decl.wing.r_active
+            if inactive > pf.r_root:
+                self.rec.log(f"{self._body_path[w.body]}/inactive_root",
+                             rr.LineStrips3D([[w.decl.origin + inactive * w.e_s + 1.2 * np.min(le) * w.e_c,
+                                               w.decl.origin + inactive * w.e_s + 1.2 * np.max(te) * w.e_c]],
+                                             colors=[[90, 90, 90]]), static=True)
+            for kind, names in (("lift", SERIES), ("drag", SERIES)):
+                self.rec.log(f"plots/{w.name}/{kind}", rr.SeriesLines(names=list(names),
+                                                                     colors=[COLORS[c] for c in names]), static=True)
+            self.rec.log(f"plots/{w.name}/angles", rr.SeriesLines(names=["theta", "psi", "beta"]), static=True)
+            self.rec.log(f"plots/{w.name}/wake", rr.SeriesLines(
+                names=["downwash u_i (m/s)", "distance s (semichords/100)", "strokes/10"]), static=True)
+            radius = 0.012 * w.decl.wing.R
+            for comp in SERIES:
+                self.rec.log(f"world/forces/{w.name}/{comp}",
+                             rr.Arrows3D(vectors=[[0, 0, 0]], colors=[COLORS[comp]],
+                                         radii=[radius * (1.6 if comp == "total" else 1.0)]), static=True)
+
+    def _alloc(self) -> None:
+        B, nb = self.batch, len(self._bodies)
+        nc = len(COMPONENT_NAMES)
+        self._t = np.empty(B)
+        self._pose = np.empty((B, nb, 7))
+        # raw per-wing rows: loads, frame vectors, strip points, angles and wake scalars
+        self._raw = []
+        for w in self.aero.wings:
+            n = w.decl.wing.n_strips
+            self._raw.append({
+                "arr": np.empty((B, nc + 1, 3, n)),  # components + total: F_N, F_P, M per strip
+                "frame": np.empty((B, 6, 3)),  # normal, chord, up, stroke_dir, force, tip
+                "pts": np.empty((B, n, 3)),
+                "dir": np.empty(B),
+                "ang": np.empty((B, 3)),
+                "wake": np.empty((B, 3)),
+            })
+        self._tips = {w.name: [] for w in self.aero.wings}  # tip positions since the last reversal
+
+    # -- per step ---------------------------------------------------------------
+    def log_scalars(self, name: str, values, names=None) -> None:
+        """Add values (floats) for ``plots/extra/<name>`` at the current step (call before the step is logged)."""
+        v = np.atleast_1d(np.asarray(values, dtype=float))
+        if name not in self._extra_names:
+            self._extra_names[name] = tuple(names) if names is not None else tuple(str(i) for i in range(v.size))
+            self.rec.log(f"plots/extra/{name}", self.rr.SeriesLines(names=list(self._extra_names[name])), static=True)
+            self._extra[name] = []
+        self._pending_extra = getattr(self, "_pending_extra", {})
+        self._pending_extra[name] = v
+
+    def _on_step(self, aero, data) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._count += 1
+            reversal = any(w.out.loads.reversal for w in aero.wings)
+            if reversal:
+                self._reversal(data)
+            if reversal or (self._count - 1) % self.every == 0:
+                self._row(data)
+                if self._rows == self.batch:
+                    self.flush()
+        finally:
+            self._wall += time.perf_counter() - t0
+
+    def _row(self, data) -> None:
+        """Copy this step's raw values into the buffers (the arithmetic waits for :meth:`flush`)."""
+        i = self._rows
+        self._t[i] = data.time
+        b = self._bodies
+        self._pose[i, :, :3] = data.xpos[b]
+        self._pose[i, :, 3:] = data.xquat[b][:, [1, 2, 3, 0]]
+        for w, raw in zip(self.aero.wings, self._raw):
+            o = w.out
+            raw["arr"][i, :-1] = o.loads.array
+            raw["arr"][i, -1] = o.loads._total
+            fr = raw["frame"][i]
+            fr[0], fr[1], fr[2], fr[3], fr[4] = o.normal, o.chord, o.up, o.stroke_dir, o.force
+            fr[5] = data.xpos[w.body] + data.xmat[w.body].reshape(3, 3) @ self._tip_local[w.name]
+            raw["pts"][i] = o.strip_points
+            st = w.state
+            raw["dir"][i] = st.direction or 1
+            raw["ang"][i] = (o.theta, o.psi, o.beta)
+            raw["wake"][i] = (st.downwash, st.s[w.aero._ref], st.strokes)
+        pending = getattr(self, "_pending_extra", {})
+        for name in self._extra:
+            v = pending.get(name)
+            self._extra[name].append(v if v is not None else np.full(len(self._extra_names[name]), np.nan))
+        self._pending_extra = {}
+        self._rows += 1
+        self._logged += 1
+
+    def _reversal(self, data) -> None:
+        """Redraw the filaments (they have just dropped) and the finished stroke's tip path."""
+        rr = self.rr
+        self.flush()  # so that the finished stroke's tips are all in
+        self.rec.set_time("sim_time", duration=float(data.time))
+        for w in self.aero.wings:
+            tips = self._tips[w.name]
+            if tips:
+                path = np.concatenate(tips)
+                if len(path) > 1:
+                    self.rec.log(f"world/tip_path/{w.name}", rr.LineStrips3D([path], colors=[[60, 60, 200]]))
+                self._tips[w.name] = [path[-1:]]
+            wake = w.state.wake
+            if not wake.count:
+                continue
+            wing = w.decl.wing
+            Ru = data.xmat[w.up_body].reshape(3, 3)
+            up, e_ref = Ru @ w.decl.up, Ru @ w.e_ref
+            side = np.cross(up, e_ref)
+            O = data.xpos[w.body] + data.xmat[w.body].reshape(3, 3) @ w.decl.origin
+            strips, colors = [], []
+            for j in (wing.n_strips // 2, (3 * wing.n_strips) // 4):
+                r = wing.r[j]
+                for f in range(wake.count):
+                    X, Z = wake.x[f, :, j], float(wake.z[f, 0, j])
+                    order = np.argsort(X)
+                    th = X[order] / r
+                    pts = O + r * (np.cos(th)[:, None] * e_ref + np.sin(th)[:, None] * side) + Z * up
+                    strips.append(pts)
+                    colors.append([200, 60, 60] if wake.gamma[f, :, j].sum() > 0 else [60, 120, 200])
+            self.rec.log(f"world/wake/{w.name}", rr.LineStrips3D(strips, colors=colors))
+
+    def flush(self) -> None:
+        """Send the buffered rows and flush them to the file."""
+        n = self._rows
+        if n == 0 or self._closed:
+            return
+        rr = self.rr
+        t0 = time.perf_counter()
+        idx = [rr.TimeColumn("sim_time", duration=self._t[:n])]
+        send = self.rec.send_columns
+        derived = [self._derive(raw, n) for raw in self._raw]
+        if self.force_scale is None:
+            peak = max(float(np.max(np.linalg.norm(d["vec"][:, -1], axis=-1))) for d in derived) or 1.0
+            span = max(w.decl.wing.R for w in self.aero.wings)
+            raw_scale = 0.5 * span / peak
+            mag = 10 ** math.floor(math.log10(raw_scale))
+            self.force_scale = max(v * mag for v in (1, 2, 5) if v * mag <= raw_scale)
+            self._log_info()
+        for k, b in enumerate(self._bodies):
+            send(self._body_path[b], idx, rr.Transform3D.columns(translation=self._pose[:n, k, :3],
+                                                                  quaternion=self._pose[:n, k, 3:]))
+        for w, raw, d in zip(self.aero.wings, self._raw, derived):
+            send(f"plots/{w.name}/lift", idx, rr.Scalars.columns(scalars=d["lift"]))
+            send(f"plots/{w.name}/drag", idx, rr.Scalars.columns(scalars=d["drag"]))
+            send(f"plots/{w.name}/angles", idx, rr.Scalars.columns(scalars=np.degrees(raw["ang"][:n])))
+            wake = raw["wake"][:n] * np.array([1.0, 0.01, 0.1])
+            send(f"plots/{w.name}/wake", idx, rr.Scalars.columns(scalars=wake))
+            for c, comp in enumerate(SERIES):
+                send(f"world/forces/{w.name}/{comp}", idx,
+                     rr.Arrows3D.columns(origins=d["org"][:, c], vectors=d["vec"][:, c] * self.force_scale))
+            tips = raw["frame"][:n, 5]
+            send(f"world/tip/{w.name}", idx, rr.Points3D.columns(positions=tips))
+            self._tips[w.name].append(tips.copy())
+            if self.strip_arrows:
+                ns = w.decl.wing.n_strips
+                tot = raw["arr"][:n, -1]
+                F = tot[:, 0, :, None] * raw["frame"][:n, None, 0] - tot[:, 1, :, None] * raw["frame"][:n, None, 1]
+                send(f"world/strip_forces/{w.name}", idx, rr.Arrows3D.columns(
+                    origins=raw["pts"][:n].reshape(-1, 3),
+                    vectors=F.reshape(-1, 3) * self.force_scale).partition([ns] * n))
+        for name, rows in self._extra.items():
+            if rows:
+                send(f"plots/extra/{name}", idx, rr.Scalars.columns(scalars=np.array(rows)))
+                self._extra[name] = []
+        self.rec.flush()
+        self._rows = 0
+        self._wall += time.perf_counter() - t0
+
+    def _derive(self, raw, n) -> dict:
+        """Batched: every component's force vector, lift, drag and point of action for ``n`` rows."""
+        wing_idx = self._raw.index(raw)
+        wing = self.aero.wings[wing_idx].decl.wing
+        arr = raw["arr"][:n]  # (n, C, 3, strips)
+        fr = raw["frame"][:n]
+        FN, FP, M = arr[:, :, 0], arr[:, :, 1], arr[:, :, 2]
+        vec = FN.sum(axis=2)[..., None] * fr[:, None, 0] - FP.sum(axis=2)[..., None] * fr[:, None, 1]
+        vec[:, -1] = fr[:, 4]  # the wrench written to MuJoCo
+        lift = np.einsum("ncj,nj->nc", vec, fr[:, 2])
+        drag = -np.einsum("ncj,nj->nc", vec, fr[:, 3]) * raw["dir"][:n, None]
+        # where each acts: |F_N|-weighted strip point, moved along the chord by b (zeta - a) = -M/F_N
+        arm = FN * wing.b
+        safe = np.abs(arm) > 1e-300
+        off = np.clip(np.where(safe, -M / np.where(safe, arm, 1.0), 0.0), -1.0 - wing.a, 1.0 - wing.a) * wing.b
+        weights = np.abs(FN)
+        wsum = weights.sum(axis=2, keepdims=True)
+        wn = np.where(wsum > 0, weights / np.where(wsum > 0, wsum, 1.0), 1.0 / wing.n_strips)
+        org = np.einsum("ncs,nsj->ncj", wn, raw["pts"][:n]) + (wn * off).sum(axis=2)[..., None] * fr[:, None, 1]
+        return {"vec": vec, "lift": lift, "drag": drag, "org": org}
+
+    # -- end ------------------------------------------------------------------
+    @property
+    def wall_s(self) -> float:
+        """Wall time spent logging steps and flushing so far, s (the start-up is in ``setup_s``)."""
+        return self._wall
+
+    @property
+    def logged_steps(self) -> int:
+        return self._logged
+
+    def close(self, summary: dict | None = None) -> None:
+        """Flush everything, write the summary and close the file."""
+        if self._closed:
+            return
+        self.flush()
+        if summary:
+            self._summary = summary
+            self._log_info()
+            self.rec.send_property("summary", self.rr.AnyValues(**{k: json.dumps(v, default=str)
+                                                                   for k, v in summary.items()}))
+        try:
+            self.aero.remove_observer(self._on_step)
+        except ValueError:
+            pass
+        self.rec.flush()
+        self.rec.disconnect()
+        self._closed = True
+
+    def __enter__(self) -> "RerunRecorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

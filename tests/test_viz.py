@@ -1,0 +1,141 @@
+"""Rerun recordings: what the file holds, read back with rerun.chunk.RrdReader."""
+
+import subprocess
+import sys
+import warnings
+
+import mujoco
+import numpy as np
+import pytest
+
+from flapsim import robofly
+from flapsim.coupling import Aerodynamics
+from flapsim.paths import model_path
+
+
+def read(path):
+    """{entity path: (times in s, rows)} of every temporal column, and the set of all entity paths."""
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # files of interrupted runs have no footer
+        chunks = list(RrdReader(str(path)).stream())
+    temporal, paths = {}, set()
+    for ch in chunks:
+        paths.add(ch.entity_path)
+        if ch.is_static or "sim_time" not in ch.timeline_names:
+            continue
+        rb = ch.to_record_batch()
+        t = np.asarray(rb.column("sim_time").cast("int64").to_numpy(), dtype=float) * 1e-9
+        data_cols = [n for n in rb.schema.names if ":" in n and not n.startswith("rerun.")]
+        rows = {n: rb.column(n).to_pylist() for n in data_cols}
+        old_t, old_rows = temporal.get(ch.entity_path, (np.empty(0), {}))
+        merged = {n: old_rows.get(n, []) + rows[n] for n in rows}
+        temporal[ch.entity_path] = (np.concatenate([old_t, t]), merged)
+    return temporal, paths
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "robofly.rrd"
+    run = robofly.run(kutta_fraction=0.5, cycles=1.2, rrd=path)
+    return path, run, read(path)
+
+
+def test_recording_holds_the_vehicle_forces_wake_and_plots(recorded):
+    path, run, (temporal, paths) = recorded
+    for p in ["/world/bodies/wing", "/world/bodies/wing/planform", "/world/bodies/stroke_arm",
+              "/world/tip/robofly", "/world/tip_path/robofly", "/world/wake/robofly", "/plots/robofly/lift",
+              "/plots/robofly/drag", "/plots/robofly/angles", "/plots/robofly/wake", "/plots/extra/commanded_deg",
+              "/info", "/__properties/summary", "/__properties/flapsim"] + [f"/world/forces/robofly/{c}" for c in robofly.COMPONENT_NAMES + ("total",)]:
+        assert p in paths, p
+    # one row per accepted step in the time series and the moving bodies
+    assert len(temporal["/plots/robofly/lift"][0]) == run.steps
+    assert len(temporal["/world/bodies/wing"][0]) == run.steps
+    assert len(temporal["/world/forces/robofly/total"][0]) == run.steps
+    # the wake filaments are redrawn at each reversal (2 in 1.2 cycles)
+    assert len(temporal["/world/wake/robofly"][0]) >= 2
+
+
+def test_logged_lift_equals_the_simulation_at_the_same_time(recorded):
+    _, run, (temporal, _) = recorded
+    t, rows = temporal["/plots/robofly/lift"]
+    order = np.argsort(t)
+    lift = np.array(rows["Scalars:scalars"], dtype=float)[order]
+    t = t[order]
+    np.testing.assert_allclose(t, run.t, atol=1e-9)
+    names = robofly.COMPONENT_NAMES + ("total",)
+    np.testing.assert_allclose(lift[:, names.index("total")], run.lift, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(lift[:, names.index("wagner")], run.lift_by["wagner"], rtol=1e-9, atol=1e-12)
+
+
+def test_every_nth_step_keeps_the_reversals(tmp_path):
+    path = tmp_path / "decimated.rrd"
+    run = robofly.run(kutta_fraction=0.5, cycles=1.2, rrd=path, rrd_every=50)
+    temporal, _ = read(path)
+    t = np.sort(temporal["/plots/robofly/lift"][0])
+    phase = 2 * robofly.FREQUENCY_HZ * run.t
+    assert len(t) < run.steps / 40
+    reversal_times = temporal["/world/wake/robofly"][0]
+    for tr in reversal_times:
+        assert np.min(np.abs(t - tr)) < 2e-9  # the reversal step itself is logged (times in ns)
+    assert len(reversal_times) >= 2 and phase[-1] > 2
+
+
+def _driven(m, d, aero, steps):
+    pat, servos = robofly.pattern(), robofly._servo_targets(m)
+    for _ in range(steps):
+        robofly._drive(d, servos, pat, d.time)
+        aero.step(d)
+        yield
+
+
+def test_a_run_that_fails_part_way_leaves_a_readable_file(tmp_path):
+    from flapsim.viz import RerunRecorder
+
+    path = tmp_path / "failed.rrd"
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    aero = Aerodynamics(m)
+    with pytest.raises(RuntimeError, match="boom"):
+        with RerunRecorder(path, aero, batch=100):
+            for i, _ in enumerate(_driven(m, d, aero, 1000)):
+                if i == 349:
+                    raise RuntimeError("boom")
+    temporal, _ = read(path)
+    assert len(temporal["/plots/robofly/lift"][0]) == 350
+
+
+def test_a_killed_run_keeps_everything_up_to_the_last_flush(tmp_path):
+    """Read the file while the recording is still open (no footer yet), as after a kill."""
+    from flapsim.viz import RerunRecorder
+
+    path = tmp_path / "killed.rrd"
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    aero = Aerodynamics(m)
+    rec = RerunRecorder(path, aero, batch=100)
+    for _ in _driven(m, d, aero, 250):
+        pass
+    temporal, _ = read(path)  # two batches flushed, 50 rows still buffered
+    assert len(temporal["/plots/robofly/lift"][0]) == 200
+    rec.close()
+
+
+def test_without_a_recording_rerun_is_not_imported():
+    code = ("import sys; from flapsim import robofly; robofly.run(cycles=0.05); "
+            "print('rerun' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_bad_recorder_options_are_rejected(tmp_path):
+    from flapsim.viz import RerunRecorder
+
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    aero = Aerodynamics(m)
+    for kwargs, words in ((dict(every=0), "every"), (dict(batch=0), "batch"), (dict(force_scale=-1.0), "force_scale")):
+        with pytest.raises(ValueError, match=words):
+            RerunRecorder(tmp_path / "x.rrd", aero, **kwargs)
