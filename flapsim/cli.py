@@ -1,6 +1,7 @@
 """The ``flapsim`` command line.
 
-    flapsim robofly [--timing NAME] [--cycles N] [--compare mujoco-fluid] [--json] [--out DIR]
+    flapsim robofly [--timing NAME] [--cycles N] [--compare mujoco-fluid] [--json] [--out DIR] [--rrd PATH]
+    flapsim hover [SCENARIO] [--seconds S] [--json] [--rrd PATH]
     flapsim bench
 """
 
@@ -164,6 +165,40 @@ def cmd_robofly(args) -> int:
     return 0
 
 
+def cmd_hover(args) -> int:
+    from . import scenario as scenario_mod
+    from .hover import sim
+
+    try:
+        sc = scenario_mod.load(args.scenario)
+    except scenario_mod.ScenarioError as exc:
+        print(f"flapsim hover: {exc}", file=sys.stderr)
+        return 2
+    if args.seconds is not None and not (0 < args.seconds <= 600):
+        print("flapsim hover: --seconds must lie in (0, 600]", file=sys.stderr)
+        return 2
+    res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
+    s = res.summary
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    tr = s["trim"]
+    print(f"{sc.name}: {sc.description}")
+    print(f"trim: amplitude {tr['amplitude']:.4f} rad, bias {tr['bias']:+.4f} rad, body pitch "
+          f"{tr['body_pitch_deg']:+.2f} deg at {tr['frequency']:g} Hz; residual force "
+          f"{max(abs(v) for v in tr['residual_force_N']):.1e} N, moment {max(abs(v) for v in tr['residual_moment_Nm']):.1e} N m")
+    print(f"after {s['settle_after_s']:g} s: position error RMS {100 * s['position_rms_m']:.2f} cm, max "
+          f"{100 * s['position_max_m']:.2f} cm; max tilt {s['max_tilt_deg']:.2f} deg")
+    print(f"settled (within {100 * s['settle_band_m']:g} cm for good) at {s['settle_s']:.2f} s; mean aerodynamic power "
+          f"{s['mean_aero_power_W']:.3f} W; closest joint limit {s['min_joint_limit_margin_rad']:+.3f} rad")
+    if "open_loop_growth" in s:
+        g = s["open_loop_growth"]
+        dbl = f"{g['doubling_s']:.3f} s" if g.get("doubling_s") else "n/a"
+        print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl}")
+    print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else ""))
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import main as bench_main
 
@@ -190,6 +225,13 @@ def main(argv=None) -> int:
                    help="log every N-th step to the recording (reversals are always logged; default 1)")
     r.add_argument("--strip-arrows", action="store_true", help="draw one force arrow per strip in the recording")
     r.set_defaults(func=cmd_robofly)
+    h = sub.add_parser("hover", help="fly a hover scenario of the hummingbird robot in closed loop")
+    h.add_argument("scenario", nargs="?", default="hover",
+                   help="scenario name (hover, step, tilt, push, gust, open_loop, hover_passive) or a .toml path")
+    h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
+    h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
+    h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
+    h.set_defaults(func=cmd_hover)
     b = sub.add_parser("bench", help="time the aerodynamics per step, side by side")
     b.add_argument("--repeats", type=int, default=5)
     b.set_defaults(func=cmd_bench)

@@ -139,3 +139,21 @@ def test_bad_recorder_options_are_rejected(tmp_path):
     for kwargs, words in ((dict(every=0), "every"), (dict(batch=0), "batch"), (dict(force_scale=-1.0), "force_scale")):
         with pytest.raises(ValueError, match=words):
             RerunRecorder(tmp_path / "x.rrd", aero, **kwargs)
+
+
+def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
+    import dataclasses
+
+    from flapsim import scenario
+    from flapsim.hover import sim
+
+    path = tmp_path / "hover.rrd"
+    sc = dataclasses.replace(scenario.load("hover"), seconds=0.15)
+    r = sim.run(sc, rrd=path)
+    temporal, paths = read(path)
+    for p in ("/world/body", "/world/setpoint", "/world/body_path", "/plots/extra/wingbeat", "/plots/extra/position_m",
+              "/world/bodies/torso", "/world/forces/left/total", "/world/forces/right/total", "/plots/left/lift"):
+        assert p in paths, p
+    t, rows = temporal["/world/body"]
+    assert len(t) == len(r.t)  # one point per controller update
+    np.testing.assert_allclose(np.array(rows["Points3D:positions"])[:, 0], r.position, rtol=1e-12)

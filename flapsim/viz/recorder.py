@@ -71,7 +71,7 @@ class RerunRecorder:
         Logged steps per send and flush (>= 1).
     force_scale : float, optional
         Arrow length per newton, m/N.  Default: chosen from the first batch so
-        that the largest total force is drawn half a wing long.
+        that its 95th-percentile total force is drawn 0.6 wing lengths long (1, 2, 5 steps).
     """
 
     def __init__(self, path, aero, *, model_file: str | None = None, scenario: dict | None = None, every: int = 1,
@@ -102,6 +102,8 @@ class RerunRecorder:
         self._logged = 0
         self._closed = False
         self._extra: dict[str, list] = {}
+        self._points: dict[str, list] = {}
+        self._paths: dict[str, list] = {}
         self._extra_names: dict[str, tuple] = {}
 
         t0 = time.perf_counter()
@@ -276,6 +278,11 @@ class RerunRecorder:
         self._pending_extra = getattr(self, "_pending_extra", {})
         self._pending_extra[name] = v
 
+    def log_point(self, name: str, position) -> None:
+        """A 3D point for ``world/<name>`` at the current step (the body, a setpoint); its path is drawn too."""
+        self._pending_points = getattr(self, "_pending_points", {})
+        self._pending_points[name] = np.asarray(position, dtype=float).copy()
+
     def _on_step(self, aero, data) -> None:
         t0 = time.perf_counter()
         try:
@@ -309,6 +316,9 @@ class RerunRecorder:
             raw["dir"][i] = st.direction or 1
             raw["ang"][i] = (o.theta, o.psi, o.beta)
             raw["wake"][i] = (st.downwash, st.s[w.aero._ref], st.strokes)
+        for name, p in getattr(self, "_pending_points", {}).items():
+            self._points.setdefault(name, []).append((self._t[i], p))
+        self._pending_points = {}
         pending = getattr(self, "_pending_extra", {})
         for name in self._extra:
             v = pending.get(name)
@@ -360,9 +370,10 @@ class RerunRecorder:
         send = self.rec.send_columns
         derived = [self._derive(raw, n) for raw in self._raw]
         if self.force_scale is None:
-            peak = max(float(np.max(np.linalg.norm(d["vec"][:, -1], axis=-1))) for d in derived) or 1.0
+            # typical, not peak, forces get a visible length: the 95th percentile is drawn 0.6 R long
+            typical = max(float(np.percentile(np.linalg.norm(d["vec"][:, -1], axis=-1), 95)) for d in derived)
             span = max(w.decl.wing.R for w in self.aero.wings)
-            raw_scale = 0.5 * span / peak
+            raw_scale = 0.6 * span / (typical or 1.0)
             mag = 10 ** math.floor(math.log10(raw_scale))
             self.force_scale = max(v * mag for v in (1, 2, 5) if v * mag <= raw_scale)
             self._log_info()
@@ -388,6 +399,16 @@ class RerunRecorder:
                 send(f"world/strip_forces/{w.name}", idx, rr.Arrows3D.columns(
                     origins=raw["pts"][:n].reshape(-1, 3),
                     vectors=F.reshape(-1, 3) * self.force_scale).partition([ns] * n))
+        for name, rows in self._points.items():
+            if rows:
+                ts = np.array([r[0] for r in rows])
+                pts = np.array([r[1] for r in rows])
+                send(f"world/{name}", [rr.TimeColumn("sim_time", duration=ts)], rr.Points3D.columns(positions=pts))
+                self._paths.setdefault(name, []).append(pts)
+                self.rec.set_time("sim_time", duration=float(ts[-1]))
+                self.rec.log(f"world/{name}_path", rr.LineStrips3D([np.concatenate(self._paths[name])[-4000:]],
+                                                                   colors=[[40, 160, 60]]))
+                self._points[name] = []
         for name, rows in self._extra.items():
             if rows:
                 send(f"plots/extra/{name}", idx, rr.Scalars.columns(scalars=np.array(rows)))

@@ -1,0 +1,1 @@
+"""Closed-loop hover of a two-winged flapping MAV: wingbeat commands, trim, controllers, scenarios."""

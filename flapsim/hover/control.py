@@ -1,0 +1,284 @@
+"""Hover controllers: the interface, sensors with noise and delay, and a cascaded controller.
+
+A controller is any object with
+
+* ``rate_hz`` -- how often it runs (Hz);
+* ``reset(trim, setpoint)`` -- called once before the run, with the
+  :class:`~flapsim.hover.trim.Trim` and the :class:`Setpoint`;
+* ``update(reading, setpoint) -> WingbeatCommand`` -- called at ``rate_hz``
+  with a :class:`Reading` (what the sensors report, averaged since the last
+  call), returning the wingbeat command to apply from the next stroke reversal.
+
+:class:`CascadedHover` is position -> attitude -> wingbeat inputs: second-order
+position and altitude loops give a desired acceleration; it becomes a desired
+tilt and thrust; a geometric attitude loop gives desired moments; the trim's
+control derivatives allocate thrust and moments to amplitude, differential,
+bias and split cycle.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+import numpy as np
+
+from .trim import Trim
+from .vehicle import Measurement
+from .wingbeat import LIMITS, WingbeatCommand
+
+__all__ = ["Setpoint", "Reading", "Sensors", "HoverGains", "CascadedHover", "OpenLoop"]
+
+G = 9.81
+
+
+@dataclasses.dataclass(frozen=True)
+class Setpoint:
+    """Where to hover: ``position`` (m, world) and ``yaw`` (rad)."""
+
+    position: tuple = (0.0, 0.0, 0.3)
+    yaw: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Reading:
+    """What the controller gets: pose (m, rotation matrix), velocity estimate (m/s), body rates (rad/s)."""
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    rotation: np.ndarray
+    gyro: np.ndarray
+
+
+class Sensors:
+    """Filters the measurements over a sliding window, adds noise and delay.
+
+    Every reading is the mean over the last ``window`` seconds (default one
+    wingbeat at 34 Hz): a moving average notches out the body's rocking at the
+    wingbeat frequency and its harmonics, as a flight controller's filter must.
+
+    Parameters
+    ----------
+    position_noise : float
+        Standard deviation of the position measurement, m.
+    attitude_noise : float
+        Standard deviation of the orientation measurement (a small rotation), rad.
+    gyro_noise : float
+        Standard deviation of each gyro axis, rad/s.
+    delay : float
+        Age of the reading the controller gets, s.
+    window : float
+        Averaging window, s.
+    seed : int
+        Random seed (the same seed gives the same run, bit for bit).
+    """
+
+    def __init__(self, *, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0, delay=0.0, window=1 / 34.0, seed=0):
+        for name, v in (("position_noise", position_noise), ("attitude_noise", attitude_noise),
+                        ("gyro_noise", gyro_noise), ("delay", delay), ("window", window)):
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"sensors {name} must be >= 0, got {v!r}")
+        self.position_noise, self.attitude_noise, self.gyro_noise, self.delay = (
+            position_noise, attitude_noise, gyro_noise, delay)
+        self.window = window
+        self.rng = np.random.default_rng(seed)
+        self._win = collections.deque()
+        self._sum = np.zeros(10)  # position 3, quaternion 4, gyro 3
+        self._queue = collections.deque()
+        self._last_pos = None
+
+    def sample(self, m: Measurement) -> None:
+        """Take one measurement (every simulation step)."""
+        q = m.quaternion
+        if self._win and float(q @ self._win[-1][1][3:7]) < 0.0:
+            q = -q  # keep the quaternions of the window in one hemisphere, so that their mean is meaningful
+        v = np.concatenate([m.position, q, m.gyro])
+        self._win.append((m.t, v))
+        self._sum += v
+        while self._win and self._win[0][0] < m.t - self.window + 1e-12:
+            self._sum -= self._win.popleft()[1]
+
+    def read(self, t: float) -> Reading | None:
+        """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet."""
+        if self._win:
+            mean = self._sum / len(self._win)
+            pos, gyro = mean[:3].copy(), mean[7:].copy()
+            R = _quat_to_matrix(mean[3:7])  # the normalised mean quaternion: the window's mean attitude
+            rng = self.rng
+            if self.position_noise:
+                pos += rng.normal(0.0, self.position_noise, 3)
+            if self.gyro_noise:
+                gyro += rng.normal(0.0, self.gyro_noise, 3)
+            if self.attitude_noise:
+                R = R @ _rotvec_to_matrix(rng.normal(0.0, self.attitude_noise, 3))
+            self._queue.append((t, pos, R, gyro))
+        ready = None
+        while self._queue and self._queue[0][0] <= t - self.delay + 1e-12:
+            ready = self._queue.popleft()
+        if ready is None:
+            return None
+        tm, pos, R, gyro = ready
+        if self._last_pos is None:
+            vel = np.zeros(3)
+        else:
+            dt = tm - self._last_pos[0]
+            vel = (pos - self._last_pos[1]) / dt if dt > 0 else np.zeros(3)
+        self._last_pos = (tm, pos)
+        return Reading(tm, pos, vel, R, gyro)
+
+
+def _quat_to_matrix(q):
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _rotvec_to_matrix(v):
+    th = float(np.linalg.norm(v))
+    if th < 1e-15:
+        return np.eye(3)
+    k = v / th
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
+
+
+def _rpy_matrix(roll, pitch, yaw):
+    cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return Rz @ Ry @ Rx
+
+
+@dataclasses.dataclass(frozen=True)
+class HoverGains:
+    """Gains of :class:`CascadedHover`, as natural frequencies (Hz) and damping ratios of each loop.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Controller rate, Hz (default: twice a wingbeat at 34 Hz).
+    position_hz, position_damping : float
+        Horizontal position loop.
+    position_integral_hz : float
+        Integral action on horizontal position (1/s equivalent corner), Hz; 0 for none.
+    altitude_hz, altitude_damping, altitude_integral_hz : float
+        Vertical loop.
+    attitude_hz, attitude_damping : float
+        Roll and pitch loop.
+    yaw_hz, yaw_damping : float
+    max_tilt_deg : float
+        Largest commanded tilt, deg.
+    max_vertical_accel : float
+        Largest commanded vertical acceleration, m/s^2.
+    integral_band_m : float
+        The position error is integrated only while it is smaller than this, m (anti-windup).
+    """
+
+    rate_hz: float = 68.0
+    position_hz: float = 0.8
+    position_damping: float = 1.5
+    position_integral_hz: float = 0.15
+    altitude_hz: float = 1.5
+    altitude_damping: float = 1.0
+    altitude_integral_hz: float = 0.2
+    attitude_hz: float = 4.0
+    attitude_damping: float = 1.0
+    yaw_hz: float = 2.0
+    yaw_damping: float = 1.0
+    max_tilt_deg: float = 25.0
+    max_vertical_accel: float = 4.0
+    integral_band_m: float = 0.04
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"controller gain {f.name} must be a number >= 0, got {v!r}")
+        if self.rate_hz <= 0:
+            raise ValueError("controller rate_hz must be positive")
+
+
+class CascadedHover:
+    """Position -> attitude -> wingbeat-input hover controller (see the module docstring)."""
+
+    def __init__(self, gains: HoverGains | None = None, *, inertia=(4.6e-6, 4.3e-6, 3.0e-6), mass: float = 0.01245):
+        self.gains = gains or HoverGains()
+        self.rate_hz = self.gains.rate_hz
+        self.inertia = np.asarray(inertia, dtype=float)
+        self.mass = float(mass)
+
+    def reset(self, trim: Trim, setpoint: Setpoint) -> None:
+        self.trim = trim
+        self._alloc = np.linalg.inv(trim.derivatives)  # (F_z, M_x, M_y, M_z) -> inputs
+        self._int = np.zeros(3)
+        self.last = {}
+
+    def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
+        g = self.gains
+        dt = 1.0 / self.rate_hz
+        e = np.asarray(sp.position, dtype=float) - r.position
+        wp, wz = 2 * math.pi * g.position_hz, 2 * math.pi * g.altitude_hz
+        # integrate only near the setpoint (anti-windup: no integral build-up during a large move)
+        near = np.array([abs(e[0]) < g.integral_band_m, abs(e[1]) < g.integral_band_m, abs(e[2]) < g.integral_band_m])
+        self._int += np.where(near, e, 0.0) * dt
+        self._int = np.clip(self._int, -0.2, 0.2)
+        ki = np.array([2 * math.pi * g.position_integral_hz * wp * wp] * 2 + [2 * math.pi * g.altitude_integral_hz * wz * wz])
+        a = (np.array([wp * wp, wp * wp, wz * wz]) * e - np.array([2 * g.position_damping * wp] * 2
+                                                                  + [2 * g.altitude_damping * wz]) * r.velocity
+             + ki * self._int)
+        a[2] = min(max(a[2], -g.max_vertical_accel), g.max_vertical_accel)
+        max_a = G * math.tan(math.radians(g.max_tilt_deg))
+        ah = np.hypot(a[0], a[1])
+        if ah > max_a:
+            a[:2] *= max_a / ah
+        # desired attitude: tilt the thrust towards the desired horizontal acceleration (yaw frame)
+        cy, sy = math.cos(sp.yaw), math.sin(sp.yaw)
+        ax_b, ay_b = cy * a[0] + sy * a[1], -sy * a[0] + cy * a[1]
+        pitch_des = self.trim.body_pitch + math.atan2(ax_b, G + a[2])
+        roll_des = -math.atan2(ay_b, G + a[2])
+        R_des = _rpy_matrix(roll_des, pitch_des, sp.yaw)
+        R = r.rotation
+        E = 0.5 * (R_des.T @ R - R.T @ R_des)
+        e_R = np.array([E[2, 1], E[0, 2], E[1, 0]])  # attitude error, body frame
+        wa, wy = 2 * math.pi * g.attitude_hz, 2 * math.pi * g.yaw_hz
+        kp = np.array([wa * wa, wa * wa, wy * wy])
+        kd = np.array([2 * g.attitude_damping * wa] * 2 + [2 * g.yaw_damping * wy])
+        M = self.inertia * (-kp * e_R - kd * r.gyro)
+        thrust = self.mass * (G + a[2]) / max(R[2, 2], 0.5) - self.trim.weight
+        du = self._alloc @ np.array([thrust, M[0], M[1], M[2]])
+        c = self.trim.command
+        cmd = _clip_command(c, du)
+        self.last = {"position_error_m": e, "attitude_error_rad": e_R, "moment_Nm": M, "thrust_N": thrust,
+                     "roll_des": roll_des, "pitch_des": pitch_des}
+        return cmd
+
+
+def _clip_command(c: WingbeatCommand, du) -> WingbeatCommand:
+    """``c`` moved by ``du`` (amplitude, differential, bias, split), saturated at the limits."""
+    vals = dict(zip(LIMITS, c.as_tuple()))
+    for name, d in zip(("amplitude", "differential", "bias", "split_cycle"), du):
+        lo, hi = LIMITS[name]
+        vals[name] = min(max(vals[name] + float(d), lo), hi)
+    excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
+    if excess > 0:
+        vals["amplitude"] -= excess + 1e-9
+    return WingbeatCommand(**vals)
+
+
+class OpenLoop:
+    """No feedback: the trim command, always (to see how hover diverges)."""
+
+    rate_hz = 34.0
+
+    def reset(self, trim: Trim, setpoint: Setpoint) -> None:
+        self.trim = trim
+        self.last = {}
+
+    def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
+        return self.trim.command

@@ -1,0 +1,203 @@
+"""Closed-loop hover runs: vehicle, trim, sensors, controller, events, metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+import mujoco
+import numpy as np
+
+from ..aero import AeroConfig
+from . import trim as trim_mod
+from .control import CascadedHover, HoverGains, OpenLoop, Sensors, Setpoint
+from .vehicle import Hummingbird
+
+__all__ = ["HoverResult", "run", "trim_for"]
+
+_TRIMS: dict = {}
+
+
+def trim_for(variant: str, config: AeroConfig, progress=None):
+    """The hover trim of ``variant`` with ``config`` (solved once per process)."""
+    key = (variant, config)
+    if key not in _TRIMS:
+        _TRIMS[key] = trim_mod.solve(Hummingbird(variant, config=config), progress=progress)
+    return _TRIMS[key]
+
+
+@dataclasses.dataclass
+class HoverResult:
+    """Traces and figures of one run.
+
+    Attributes
+    ----------
+    t : ndarray
+        Time, s (one row per controller update).
+    position : ndarray (n, 3)
+        Centre-of-mass position, m.
+    setpoint : ndarray (n, 3)
+    tilt_deg : ndarray
+    commands : ndarray (n, 6)
+        Wingbeat command (amplitude, differential, bias, split, frequency, pitch amplitude).
+    summary : dict
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    setpoint: np.ndarray
+    tilt_deg: np.ndarray
+    commands: np.ndarray
+    rpy_deg: np.ndarray
+    summary: dict
+
+
+def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
+    n = int(frac * width)
+    return f"\r[{'#' * n}{'.' * (width - n)}] {100 * frac:5.1f} %  {wall:6.1f} s"
+
+
+def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, progress: bool = False) -> HoverResult:
+    """Fly ``scenario`` (a :class:`flapsim.scenario.Scenario`); see :mod:`flapsim.scenario` for its fields."""
+    sc = scenario
+    sim_s = float(seconds if seconds is not None else sc.seconds)
+    cfg = sc.aero_config()
+    say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None
+    tr = trim_for(sc.variant, cfg, progress=say)
+    wind = sc.wind_function()
+    hb = Hummingbird(sc.variant, config=cfg, wind=wind)
+    sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
+    if controller is None:
+        controller = OpenLoop() if sc.open_loop else CascadedHover(HoverGains(**sc.gains), mass=hb.mass)
+    sensors = Sensors(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
+                      gyro_noise=sc.gyro_noise_rad_s, delay=sc.delay_s, seed=sc.seed)
+    start_cmd = tr.command
+    rpy = [math.radians(v) for v in sc.start_rpy_deg]
+    rpy[1] += tr.body_pitch  # start_rpy_deg is relative to the trim attitude
+    hb.reset(start_cmd, position=sc.start_position, rpy=tuple(rpy), velocity=sc.start_velocity)
+    controller.reset(tr, sp)
+    recorder = None
+    if rrd is not None:
+        from ..viz.recorder import RerunRecorder
+
+        recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every)
+    m, d = hb.model, hb.data
+    h = m.opt.timestep
+    n = int(round(sim_s / h))
+    ctrl_every = max(1, int(round(1.0 / (controller.rate_hz * h))))
+    events = sorted(sc.events, key=lambda e: e["t"])
+    ev_i = 0
+    rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy = [], [], [], [], [], []
+    power = 0.0
+    worst_margin = math.inf
+    cmd = start_cmd
+    wall0 = time.perf_counter()
+    last_print = wall0
+    try:
+        for i in range(n):
+            t = d.time
+            while ev_i < len(events) and events[ev_i]["t"] <= t + 1e-12:
+                ev = events[ev_i]
+                if ev["kind"] == "push":
+                    d.qvel[:3] += ev["velocity"]
+                elif ev["kind"] == "setpoint":
+                    sp = Setpoint(tuple(ev["position"]), sp.yaw)
+                ev_i += 1
+            sensors.sample(hb.measure())
+            if i % ctrl_every == 0:
+                reading = sensors.read(t)
+                if reading is not None:
+                    cmd = controller.update(reading, sp)
+                    hb.pattern.command(cmd)
+                com = hb.com()
+                rows_t.append(t)
+                rows_p.append(com)
+                rows_sp.append(np.asarray(sp.position, dtype=float))
+                rows_tilt.append(hb.tilt_deg())
+                rows_cmd.append(cmd.as_tuple())
+                R = d.xmat[hb.torso].reshape(3, 3)
+                rows_rpy.append(np.degrees([math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1, min(1, R[2, 0]))),
+                                            math.atan2(R[1, 0], R[0, 0])]))
+                if recorder is not None:
+                    recorder.log_point("body", com)
+                    recorder.log_point("setpoint", sp.position)
+                    recorder.log_scalars("position_m", com, names=["x", "y", "z"])
+                    recorder.log_scalars("setpoint_m", sp.position, names=["x", "y", "z"])
+                    recorder.log_scalars("wingbeat", cmd.as_tuple()[:4],
+                                         names=["amplitude", "differential", "bias", "split_cycle"])
+            hb.drive()
+            hb.aero.apply(d)
+            for w in hb.aero.wings:
+                b = w.body
+                vel = np.zeros(6)
+                _obj_vel(m, d, b, vel)
+                power -= float(w.out.force @ vel[3:] + w.out.torque @ vel[:3]) * h
+            if i % ctrl_every == 0 or i % 7 == 0:
+                worst_margin = min(worst_margin, hb.joint_limit_margin())
+            mujoco.mj_step(m, d)
+            if not np.all(np.isfinite(d.qpos)):
+                raise FloatingPointError(f"the simulation diverged at t = {d.time:.4f} s")
+            if progress and time.perf_counter() - last_print > 0.5 and sim_s > 3:
+                last_print = time.perf_counter()
+                print(_progress_bar((i + 1) / n, last_print - wall0), end="", file=sys.stderr, flush=True)
+    finally:
+        if progress and sim_s > 3:
+            print(file=sys.stderr)
+    wall = time.perf_counter() - wall0
+    t_arr, P, SP = np.array(rows_t), np.array(rows_p), np.array(rows_sp)
+    err = np.linalg.norm(P - SP, axis=1)
+    after = t_arr >= sc.settle_after_s
+    band = sc.settle_band_m
+    outside = np.flatnonzero(err > band)
+    settle = float(t_arr[outside[-1]]) if outside.size else 0.0
+    summary = {
+        "scenario": sc.name,
+        "variant": sc.variant,
+        "sim_s": float(d.time),
+        "wall_s": wall,
+        "position_rms_m": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else float("nan"),
+        "position_max_m": float(np.max(err[after])) if np.any(after) else float("nan"),
+        "max_tilt_deg": float(np.max(np.array(rows_tilt)[after])) if np.any(after) else float("nan"),
+        "settle_s": settle,
+        "settle_band_m": band,
+        "settle_after_s": sc.settle_after_s,
+        "mean_aero_power_W": power / max(float(d.time), 1e-12),
+        "min_joint_limit_margin_rad": worst_margin,
+        "trim": tr.as_dict(),
+        "open_loop": bool(sc.open_loop),
+    }
+    if sc.open_loop:
+        tilt = np.array(rows_tilt)
+        cut = int(np.flatnonzero(tilt > 45.0)[0]) if np.any(tilt > 45.0) else len(tilt)  # before Euler angles flip
+        summary["open_loop_growth"] = _growth(t_arr[:cut], np.array(rows_rpy)[:cut], P[:cut])
+    res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary)
+    if recorder is not None:
+        recorder.close(summary)
+    return res
+
+
+def _growth(t, rpy_deg, P) -> dict:
+    """Which attitude runs away without feedback (pitch: the longitudinal mode, with x), and its doubling time."""
+    dev = {"roll": np.radians(rpy_deg[:, 0] - rpy_deg[0, 0]), "pitch": np.radians(rpy_deg[:, 1] - rpy_deg[0, 1]),
+           "yaw": np.radians(rpy_deg[:, 2] - rpy_deg[0, 2]),
+           "x": (P[:, 0] - P[0, 0]) / 0.05, "y": (P[:, 1] - P[0, 1]) / 0.05, "z": (P[:, 2] - P[0, 2]) / 0.05}
+    # the attitude that runs away drives the translation (pitch with x: the longitudinal mode)
+    name = max(("roll", "pitch", "yaw"), key=lambda k: float(np.max(np.abs(dev[k]))))
+    a = np.abs(dev[name])
+    # from the first time it passes 1 deg (or 1 mm) until it reaches 30 deg (or 3 cm), or the end
+    lo = np.flatnonzero(a > math.radians(1.0) if name in ("roll", "pitch", "yaw") else a > 0.02)
+    hi = np.flatnonzero(a > math.radians(30.0) if name in ("roll", "pitch", "yaw") else a > 0.6)
+    i0 = int(lo[0]) if lo.size else 0
+    i1 = int(hi[0]) if hi.size and hi[0] > i0 + 2 else len(a) - 1
+    if i1 <= i0 + 2:
+        return {"mode": name, "doubling_s": None}
+    rate = float(np.polyfit(t[i0:i1 + 1], np.log(np.maximum(a[i0:i1 + 1], 1e-12)), 1)[0])
+    return {"mode": name, "doubling_s": math.log(2) / rate if rate > 0 else None,
+            "fit_from_s": float(t[i0]), "fit_to_s": float(t[i1])}
+
+
+def _obj_vel(m, d, body, out):
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, out, 0)  # [rot; lin] at the body COM, world
+

@@ -1,0 +1,207 @@
+"""Hover trim from full simulations over whole wingbeats.
+
+The vehicle flies free over whole wingbeats (after a settling wingbeat with
+the body held), under its servos and flapsim's aerodynamics; in hover the
+mean net external force and moment (aerodynamics and gravity), measured as
+the change of total momentum, must vanish.  :func:`solve` finds the
+collective amplitude, the stroke bias and the body pitch angle that make the
+mean vertical force balance the weight and the mean fore-aft force and
+pitching moment vanish (Newton's method with a finite-difference Jacobian);
+roll and yaw moments vanish by the left-right symmetry of the command.  It
+then measures the control derivatives: how each wingbeat input moves the
+mean force and moments, for the controller's allocation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from .vehicle import SIDES, Hummingbird
+from .wingbeat import LIMITS, WingbeatCommand
+
+__all__ = ["Trim", "TrimError", "mean_wrench", "solve", "INPUTS", "OUTPUTS"]
+
+#: Inputs of the control derivatives, and the outputs (mean force N, moments N m).
+INPUTS = ("amplitude", "differential", "bias", "split_cycle")
+OUTPUTS = ("F_z", "M_x", "M_y", "M_z")
+
+
+@dataclasses.dataclass(frozen=True)
+class Trim:
+    """A hover trim and the control derivatives there.
+
+    Attributes
+    ----------
+    command : WingbeatCommand
+    body_pitch : float
+        Body pitch angle at trim, rad (rotation about the body y axis).
+    residual : ndarray (6,)
+        Mean force (N, world x y z) and moment (N m, about the torso's centre
+        of mass) over the measured wingbeats at trim.
+    derivatives : ndarray (4, 4)
+        d(F_z, M_x, M_y, M_z)/d(amplitude, differential, bias, split_cycle), in N/rad, N m/rad, N m per cycle.
+    weight : float
+        N.
+    beats : int
+        Wingbeats averaged per evaluation.
+    evaluations : int
+    """
+
+    command: WingbeatCommand
+    body_pitch: float
+    residual: np.ndarray
+    derivatives: np.ndarray
+    weight: float
+    beats: int
+    evaluations: int
+
+    def as_dict(self) -> dict:
+        return {
+            **{k: float(v) for k, v in zip(("amplitude", "differential", "bias", "split_cycle", "frequency",
+                                            "pitch_amplitude"), self.command.as_tuple())},
+            "body_pitch_deg": math.degrees(self.body_pitch),
+            "residual_force_N": [float(v) for v in self.residual[:3]],
+            "residual_moment_Nm": [float(v) for v in self.residual[3:]],
+            "weight_N": self.weight,
+        }
+
+
+def mean_wrench(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: float = 0.0, beats: int = 2,
+                settle: int = 1, free: bool = True) -> np.ndarray:
+    """Mean net external force (N, world) and moment (N m, about the centre of mass) over ``beats`` wingbeats.
+
+    The torso is held at its hover pose (rotated by ``body_pitch`` about y)
+    for ``settle`` wingbeats, so that the servos and the wake are past their
+    start, and released at a stroke reversal (where the wings are at rest
+    relative to it, so a body at rest is consistent).  The vehicle then flies
+    free, so that the torso's recoil under the wings' motion counts; the mean
+    force and moment are the changes of the total linear and angular momentum
+    over the whole wingbeats, divided by their duration (gravity included).
+
+    With ``free=False`` the torso stays held and the mean is that of the
+    aerodynamic forces and of gravity about the torso's centre of mass (the
+    wings' own inertial forces average out over whole wingbeats): the control
+    derivatives are measured so, without the body's response inside the window.
+    """
+    m, d = vehicle.model, vehicle.data
+    vehicle.reset(command, rpy=(0.0, body_pitch, 0.0))
+    hold_q = d.qpos[:7].copy()
+    h = m.opt.timestep
+    n_settle = int(round(settle / command.frequency / h))
+    n = int(round(beats / command.frequency / h))
+    for _ in range(n_settle):
+        vehicle.step()
+        d.qpos[:7] = hold_q
+        d.qvel[:6] = 0.0
+
+    def momentum():
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        b = vehicle.torso
+        return np.concatenate([d.subtree_linvel[b] * m.body_subtreemass[b], d.subtree_angmom[b]]), d.time
+
+    if not free:
+        g = m.opt.gravity
+        bodies = [b for b in range(1, m.nbody) if b != vehicle.torso]
+        masses = m.body_mass[bodies]
+        total = np.zeros(6)
+        for _ in range(n):
+            vehicle.step()
+            d.qpos[:7] = hold_q
+            d.qvel[:6] = 0.0
+            c = d.xipos[vehicle.torso]
+            for w in vehicle.aero.wings:
+                total[:3] += w.out.force
+                total[3:] += w.out.torque + np.cross(d.xipos[w.body] - c, w.out.force)
+            total[:3] += vehicle.mass * g
+            total[3:] += np.cross(d.xipos[bodies] - c, masses[:, None] * g).sum(axis=0)
+        return total / n
+    p0, t0 = momentum()
+    for _ in range(n):
+        vehicle.step()
+    p1, t1 = momentum()
+    return (p1 - p0) / (t1 - t0)
+
+
+class TrimError(RuntimeError):
+    """The vehicle cannot be trimmed within the wingbeat limits."""
+
+
+def _with(cmd: WingbeatCommand, **changes) -> WingbeatCommand:
+    """``cmd`` with ``changes``, saturated at the wingbeat limits."""
+    vals = {**dict(zip(LIMITS, cmd.as_tuple())), **changes}
+    for name, (lo, hi) in LIMITS.items():
+        vals[name] = min(max(float(vals[name]), lo), hi)
+    excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
+    if excess > 0:
+        vals["amplitude"] -= excess + 1e-9
+    return WingbeatCommand(**vals)
+
+
+def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, tol_force: float = 2e-3,
+          max_iter: int = 8, progress=None) -> Trim:
+    """Trim ``vehicle`` for hover (see the module docstring).
+
+    ``tol_force`` is the relative tolerance on the force residuals (of the
+    weight); the moment tolerance is that times the weight times 1 cm.
+    """
+    weight = vehicle.weight
+    cmd = start or WingbeatCommand(amplitude=1.0)
+    pitch = 0.0
+    evals = 0
+
+    def residual(c, p):
+        nonlocal evals
+        evals += 1
+        w = mean_wrench(vehicle, c, body_pitch=p, beats=beats)
+        if progress:
+            progress(f"trim: amplitude {c.amplitude:.4f} rad, bias {c.bias:+.4f} rad, body pitch "
+                     f"{math.degrees(p):+.2f} deg -> F_z {w[2]:+.5f} N, F_x {w[0]:+.5f} N, M_y {w[4]:+.3e} N m")
+        return w, np.array([w[2] / weight, w[0] / weight, w[4] / (weight * 0.01)])
+
+    x = np.array([cmd.amplitude, cmd.bias, pitch])
+    steps = np.array([0.02, 0.02, 0.02])
+    wrench, r = residual(cmd, pitch)
+    for _ in range(max_iter):
+        if np.all(np.abs(r) < tol_force):
+            break
+        J = np.empty((3, 3))
+        for k in range(3):
+            xk = x.copy()
+            xk[k] += steps[k]
+            _, rk = residual(_with(cmd, amplitude=xk[0], bias=xk[1]), xk[2])
+            J[:, k] = (rk - r) / steps[k]
+        dx = np.linalg.solve(J, -r)
+        scale = min(1.0, 0.2 / max(np.max(np.abs(dx)), 1e-12))  # no step larger than 0.2 rad
+        x = x + scale * dx
+        cmd = _with(cmd, amplitude=float(x[0]), bias=float(x[1])).clipped()
+        x[0], x[1] = cmd.amplitude, cmd.bias
+        wrench, r = residual(cmd, float(x[2]))
+    if not np.all(np.abs(r) < 10 * tol_force):
+        raise TrimError(
+            f"no hover trim within the wingbeat limits after {max_iter} Newton steps: amplitude "
+            f"{cmd.amplitude:.3f} rad, bias {cmd.bias:+.3f} rad, body pitch {math.degrees(x[2]):+.1f} deg leave "
+            f"F_z {wrench[2]:+.4f} N, F_x {wrench[0]:+.4f} N, M_y {wrench[4]:+.2e} N m (weight {weight:.4f} N)")
+    pitch = float(x[2])
+    # control derivatives at trim, body held (without its response inside the window): one-sided differences
+    held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, free=False)
+    evals += 1
+    D = np.empty((4, 4))
+    for k, (name, step) in enumerate(zip(INPUTS, (0.02, 0.04, 0.02, 0.02))):
+        wk = mean_wrench(vehicle, _with(cmd, **{name: getattr(cmd, name) + step}), body_pitch=pitch, beats=beats,
+                         free=False)
+        evals += 1
+        D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / step
+    return Trim(cmd, pitch, wrench, D, weight, beats, evals)
+
+
+def symmetric_moments(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: float = 0.0) -> np.ndarray:
+    """Mean roll and yaw moments (N m) of a left-right symmetric command (zero by symmetry)."""
+    return mean_wrench(vehicle, command, body_pitch=body_pitch)[[3, 5]]
+
+
+__all__ += ["symmetric_moments", "SIDES"]

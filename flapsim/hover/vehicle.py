@@ -1,0 +1,157 @@
+"""The hummingbird robot in MuJoCo: joint drive from wingbeat targets, sensors, one step.
+
+All model names live here (the vehicle's constants).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from ..aero import AeroConfig
+from ..coupling import Aerodynamics
+from ..paths import model_path
+from .wingbeat import ModulatedWingbeat, WingbeatCommand
+
+__all__ = ["Hummingbird", "VARIANTS", "Measurement"]
+
+VARIANTS = {"actuated": "hummingbird/scene.xml", "passive": "hummingbird/scene_passive.xml"}
+SIDES = ("left", "right")
+TORSO = "torso"
+KEYFRAME = "hover"
+
+
+@dataclasses.dataclass(frozen=True)
+class Measurement:
+    """What the flight controller reads: IMU and a motion-capture pose.
+
+    Attributes
+    ----------
+    t : float
+        Time the measurement was taken, s.
+    position : ndarray (3,)
+        IMU site position in the world, m.
+    quaternion : ndarray (4,)
+        IMU site orientation (w, x, y, z).
+    gyro : ndarray (3,)
+        Body angular velocity in the IMU frame, rad/s.
+    accelerometer : ndarray (3,)
+        Specific force in the IMU frame, m/s^2.
+    """
+
+    t: float
+    position: np.ndarray
+    quaternion: np.ndarray
+    gyro: np.ndarray
+    accelerometer: np.ndarray
+
+
+class Hummingbird:
+    """The Purdue hummingbird robot with flapsim's aerodynamics.
+
+    Parameters
+    ----------
+    variant : {"actuated", "passive"}
+        Pitch driven by a servo, or a passive torsional-spring hinge.
+    config : AeroConfig, optional
+    wind : array (3,) or callable of time, optional
+        World-frame wind, m/s.
+    """
+
+    def __init__(self, variant: str = "actuated", *, config: AeroConfig | None = None, wind=None):
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+        self.variant = variant
+        self.model_file = model_path(VARIANTS[variant])
+        self.model = mujoco.MjModel.from_xml_path(str(self.model_file))
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        # joint inertia for the feed-forward, before flapsim adds its stabiliser's armature
+        mujoco.mj_resetDataKeyframe(m, self.data, m.key(KEYFRAME).id)
+        mujoco.mj_forward(m, self.data)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, self.data, M)  # mujoco 4: (m, d, dst)
+        self._servos = []  # (side, angle key, qpos adr, pos id, vel id, ff id, inertia, stiffness, springref)
+        for side in SIDES:
+            for key, joint in (("theta", f"stroke_{side}"), ("psi", f"deviation_{side}"), ("beta", f"pitch_{side}")):
+                j = m.joint(joint)
+                try:
+                    ids = tuple(m.actuator(f"{joint}_{s}").id for s in ("p", "v", "a"))
+                except KeyError:
+                    continue  # passive joint
+                dof = int(j.dofadr[0])
+                self._servos.append((side, key, int(j.qposadr[0]), *ids, float(M[dof, dof]),
+                                     float(m.jnt_stiffness[j.id]), float(m.qpos_spring[j.qposadr[0]])))
+        self.aero = Aerodynamics(m, config=config, wind=wind)
+        self.torso = m.body(TORSO).id
+        self.mass = float(m.body_subtreemass[self.torso])
+        self.weight = self.mass * float(np.linalg.norm(m.opt.gravity))
+        self._sensor = {n: (int(m.sensor(n).adr[0]), int(m.sensor(n).dim[0]))
+                        for n in ("gyro", "accelerometer", "position", "orientation")}
+        self.pattern: ModulatedWingbeat | None = None
+
+    # -- state -------------------------------------------------------------------
+    def reset(self, command: WingbeatCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
+              velocity=(0.0, 0.0, 0.0)) -> None:
+        """Start at ``position`` (m) with roll, pitch, yaw ``rpy`` (rad) and ``velocity`` (m/s), wings on the pattern."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key(KEYFRAME).id)
+        d.qpos[:3] = position
+        q = np.zeros(4)
+        mujoco.mju_euler2Quat(q, np.asarray(rpy, dtype=float), "XYZ")
+        d.qpos[3:7] = q
+        d.qvel[:3] = velocity
+        self.pattern = ModulatedWingbeat(command, t0=0.0)
+        targets = self.pattern(0.0)
+        for side, key, adr, *_ in self._servos:
+            d.qpos[adr] = targets[side][key][0]
+        for side in SIDES:  # passive pitch starts at the pattern's angle too
+            adr = int(m.joint(f"pitch_{side}").qposadr[0])
+            d.qpos[adr] = targets[side]["beta"][0]
+        self.aero.reset()
+        mujoco.mj_forward(m, d)
+
+    def drive(self) -> dict:
+        """Set every servo's controls from the pattern at the current time; return the targets."""
+        d = self.data
+        targets = self.pattern(d.time)
+        for side, key, adr, p, v, a, inertia, k, ref in self._servos:
+            ang, rate, acc = targets[side][key]
+            d.ctrl[p] = ang
+            d.ctrl[v] = rate
+            d.ctrl[a] = inertia * acc + k * (ang - ref)  # feed-forward: inertia and the drive spring
+        return targets
+
+    def step(self) -> None:
+        self.drive()
+        self.aero.step(self.data)
+
+    def measure(self) -> Measurement:
+        d, s = self.data, self._sensor
+
+        def read(name):
+            adr, dim = s[name]
+            return d.sensordata[adr: adr + dim].copy()
+
+        return Measurement(float(d.time), read("position"), read("orientation"), read("gyro"), read("accelerometer"))
+
+    # -- derived -------------------------------------------------------------------
+    def com(self) -> np.ndarray:
+        return self.data.subtree_com[self.torso].copy()
+
+    def tilt_deg(self) -> float:
+        """Angle between the body's z axis and the vertical, deg."""
+        z = self.data.xmat[self.torso].reshape(3, 3)[:, 2]
+        return float(np.degrees(np.arccos(np.clip(z[2], -1.0, 1.0))))
+
+    def joint_limit_margin(self) -> float:
+        """Smallest distance of a wing joint (stroke, pitch) from its range limits, rad (negative: beyond)."""
+        if not hasattr(self, "_limit_adr"):
+            m = self.model
+            js = [m.joint(f"{kind}_{side}") for side in SIDES for kind in ("stroke", "pitch")]
+            self._limit_adr = np.array([int(j.qposadr[0]) for j in js])
+            self._limit_rng = np.array([m.jnt_range[j.id] for j in js])
+        q = self.data.qpos[self._limit_adr]
+        return float(min(np.min(q - self._limit_rng[:, 0]), np.min(self._limit_rng[:, 1] - q)))

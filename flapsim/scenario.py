@@ -1,0 +1,285 @@
+"""Hover scenario files (TOML), validated against a schema: unknown keys and bad values are rejected.
+
+A scenario file (``scenarios/*.toml``); every key is optional, units in the names::
+
+    name = "push"
+    description = "a 0.3 m/s lateral kick mid-flight"
+    variant = "actuated"          # or "passive"
+    seconds = 3.0                 # simulated time, s
+    seed = 0                      # sensor noise
+    open_loop = false             # true: the trim command without feedback
+    rrd_every = 10                # with --rrd: log every N-th step
+
+    [start]
+    position_m = [0.0, 0.0, 0.3]
+    rpy_deg = [0.0, 0.0, 0.0]     # roll, pitch, yaw
+    velocity_m_s = [0.0, 0.0, 0.0]
+
+    [setpoint]
+    position_m = [0.0, 0.0, 0.3]
+    yaw_deg = 0.0
+
+    [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
+    rate_hz = 68.0
+    attitude_hz = 5.0
+
+    [sensors]
+    position_noise_m = 0.0
+    attitude_noise_rad = 0.0
+    gyro_noise_rad_s = 0.0
+    delay_s = 0.0
+
+    [wind]
+    steady_m_s = [0.0, 0.0, 0.0]
+    gust_m_s = [0.0, 0.0, 0.0]    # added during [gust_start_s, gust_start_s + gust_duration_s], smooth edges
+    gust_start_s = 0.0
+    gust_duration_s = 0.0
+
+    [aero]
+    kutta_fraction = 1.0
+    components = ["quasi_steady", "polhamus", "wagner", "kussner", "added_mass_dirichlet", "added_mass_kutta"]
+
+    [metrics]
+    settle_after_s = 1.0          # the figures are over t >= this
+    settle_band_m = 0.05          # settle_s: the last time the error was outside this band
+
+    [[events]]                    # in time order
+    t = 1.0
+    kind = "push"                 # velocity_m_s added to the body
+    velocity_m_s = [0.3, 0.0, 0.0]
+    [[events]]
+    t = 0.5
+    kind = "setpoint"             # a new setpoint position_m
+    position_m = [0.1, 0.0, 0.3]
+
+Files are data: they are parsed with ``tomllib`` and never executed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .aero import COMPONENT_NAMES, AeroConfig, Components
+from .hover.control import HoverGains
+from .paths import SCENARIOS_DIR
+
+__all__ = ["Scenario", "ScenarioError", "load", "SCENARIOS"]
+
+
+class ScenarioError(ValueError):
+    """A scenario file is not valid."""
+
+
+def _vec3(where, v, lo=-math.inf, hi=math.inf):
+    if not (isinstance(v, list) and len(v) == 3 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        for x in v)):
+        raise ScenarioError(f"{where} must be a list of three numbers, got {v!r}")
+    if not all(math.isfinite(x) and lo <= x <= hi for x in v):
+        raise ScenarioError(f"{where} values must lie in [{lo}, {hi}], got {v!r}")
+    return [float(x) for x in v]
+
+
+def _num(where, v, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not (lo <= v <= hi):
+        raise ScenarioError(f"{where} must be a number in [{lo}, {hi}], got {v!r}")
+    return float(v)
+
+
+def _int(where, v, lo, hi):
+    if isinstance(v, bool) or not isinstance(v, int) or not (lo <= v <= hi):
+        raise ScenarioError(f"{where} must be an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+def _keys(where, table, allowed):
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{where} must be a table")
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+
+
+_GAIN_RANGES = {f.name: (0.0, 1000.0) for f in dataclasses.fields(HoverGains)}
+_GAIN_RANGES.update(rate_hz=(1.0, 1000.0), max_tilt_deg=(1.0, 60.0), max_vertical_accel=(0.1, 50.0), integral_band_m=(0.0, 10.0), position_damping=(0.0, 5.0),
+                    altitude_damping=(0.0, 5.0), attitude_damping=(0.0, 5.0), yaw_damping=(0.0, 5.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A validated hover scenario (see the module docstring for every field and unit)."""
+
+    name: str = "hover"
+    description: str = ""
+    variant: str = "actuated"
+    seconds: float = 6.0
+    seed: int = 0
+    open_loop: bool = False
+    rrd_every: int = 10
+    start_position: tuple = (0.0, 0.0, 0.3)
+    start_rpy_deg: tuple = (0.0, 0.0, 0.0)
+    start_velocity: tuple = (0.0, 0.0, 0.0)
+    setpoint_position: tuple = (0.0, 0.0, 0.3)
+    setpoint_yaw_deg: float = 0.0
+    gains: dict = dataclasses.field(default_factory=dict)
+    position_noise_m: float = 0.0
+    attitude_noise_rad: float = 0.0
+    gyro_noise_rad_s: float = 0.0
+    delay_s: float = 0.0
+    wind_steady: tuple = (0.0, 0.0, 0.0)
+    wind_gust: tuple = (0.0, 0.0, 0.0)
+    gust_start_s: float = 0.0
+    gust_duration_s: float = 0.0
+    kutta_fraction: float = 1.0
+    components: tuple = COMPONENT_NAMES
+    settle_after_s: float = 1.0
+    settle_band_m: float = 0.05
+    events: tuple = ()
+
+    def aero_config(self) -> AeroConfig:
+        return AeroConfig(components=Components.only(*self.components), kutta_fraction=self.kutta_fraction)
+
+    def wind_function(self):
+        steady = np.array(self.wind_steady)
+        gust = np.array(self.wind_gust)
+        if not np.any(gust) or self.gust_duration_s <= 0:
+            return steady if np.any(steady) else None
+        t0, dur = self.gust_start_s, self.gust_duration_s
+        edge = min(0.1, dur / 4)
+
+        def wind(t):
+            if t <= t0 or t >= t0 + dur:
+                return steady
+            up = min(1.0, (t - t0) / edge, (t0 + dur - t) / edge)
+            return steady + gust * (0.5 - 0.5 * math.cos(math.pi * up))
+
+        return wind
+
+    def as_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+
+
+_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "start", "setpoint",
+        "controller", "sensors", "wind", "aero", "metrics", "events"}
+
+
+def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
+    """Validate a parsed scenario table (see the module docstring)."""
+    _keys(source, data, _TOP)
+    kw: dict = {}
+    if "name" in data:
+        if not isinstance(data["name"], str) or not data["name"]:
+            raise ScenarioError(f"{source}: name must be a non-empty string")
+        kw["name"] = data["name"]
+    if "description" in data:
+        kw["description"] = str(data["description"])
+    if "variant" in data:
+        if data["variant"] not in ("actuated", "passive"):
+            raise ScenarioError(f"{source}: variant must be 'actuated' or 'passive', got {data['variant']!r}")
+        kw["variant"] = data["variant"]
+    if "seconds" in data:
+        kw["seconds"] = _num(f"{source}: seconds", data["seconds"], 0.01, 600.0)
+    if "seed" in data:
+        kw["seed"] = _int(f"{source}: seed", data["seed"], 0, 2**32 - 1)
+    if "open_loop" in data:
+        if not isinstance(data["open_loop"], bool):
+            raise ScenarioError(f"{source}: open_loop must be true or false")
+        kw["open_loop"] = data["open_loop"]
+    if "rrd_every" in data:
+        kw["rrd_every"] = _int(f"{source}: rrd_every", data["rrd_every"], 1, 100000)
+    st = data.get("start", {})
+    _keys(f"{source}: [start]", st, {"position_m", "rpy_deg", "velocity_m_s"})
+    if "position_m" in st:
+        kw["start_position"] = tuple(_vec3(f"{source}: start.position_m", st["position_m"], -100, 100))
+    if "rpy_deg" in st:
+        kw["start_rpy_deg"] = tuple(_vec3(f"{source}: start.rpy_deg", st["rpy_deg"], -90, 90))
+    if "velocity_m_s" in st:
+        kw["start_velocity"] = tuple(_vec3(f"{source}: start.velocity_m_s", st["velocity_m_s"], -10, 10))
+    sp = data.get("setpoint", {})
+    _keys(f"{source}: [setpoint]", sp, {"position_m", "yaw_deg"})
+    if "position_m" in sp:
+        kw["setpoint_position"] = tuple(_vec3(f"{source}: setpoint.position_m", sp["position_m"], -100, 100))
+    if "yaw_deg" in sp:
+        kw["setpoint_yaw_deg"] = _num(f"{source}: setpoint.yaw_deg", sp["yaw_deg"], -180, 180)
+    gains = data.get("controller", {})
+    _keys(f"{source}: [controller]", gains, set(_GAIN_RANGES))
+    kw["gains"] = {k: _num(f"{source}: controller.{k}", v, *_GAIN_RANGES[k]) for k, v in gains.items()}
+    se = data.get("sensors", {})
+    _keys(f"{source}: [sensors]", se, {"position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s", "delay_s"})
+    for k, hi in (("position_noise_m", 1.0), ("attitude_noise_rad", 1.0), ("gyro_noise_rad_s", 100.0), ("delay_s", 1.0)):
+        if k in se:
+            kw[k] = _num(f"{source}: sensors.{k}", se[k], 0.0, hi)
+    wi = data.get("wind", {})
+    _keys(f"{source}: [wind]", wi, {"steady_m_s", "gust_m_s", "gust_start_s", "gust_duration_s"})
+    if "steady_m_s" in wi:
+        kw["wind_steady"] = tuple(_vec3(f"{source}: wind.steady_m_s", wi["steady_m_s"], -20, 20))
+    if "gust_m_s" in wi:
+        kw["wind_gust"] = tuple(_vec3(f"{source}: wind.gust_m_s", wi["gust_m_s"], -20, 20))
+    for k in ("gust_start_s", "gust_duration_s"):
+        if k in wi:
+            kw[k] = _num(f"{source}: wind.{k}", wi[k], 0.0, 600.0)
+    ae = data.get("aero", {})
+    _keys(f"{source}: [aero]", ae, {"kutta_fraction", "components"})
+    if "kutta_fraction" in ae:
+        kw["kutta_fraction"] = _num(f"{source}: aero.kutta_fraction", ae["kutta_fraction"], 0.0, 1.0)
+    if "components" in ae:
+        comps = ae["components"]
+        if not isinstance(comps, list) or not all(isinstance(c, str) for c in comps):
+            raise ScenarioError(f"{source}: aero.components must be a list of names")
+        bad = sorted(set(comps) - set(COMPONENT_NAMES))
+        if bad:
+            raise ScenarioError(f"{source}: aero.components: unknown {bad}; known: {list(COMPONENT_NAMES)}")
+        kw["components"] = tuple(comps)
+    me = data.get("metrics", {})
+    _keys(f"{source}: [metrics]", me, {"settle_after_s", "settle_band_m"})
+    if "settle_after_s" in me:
+        kw["settle_after_s"] = _num(f"{source}: metrics.settle_after_s", me["settle_after_s"], 0.0, 600.0)
+    if "settle_band_m" in me:
+        kw["settle_band_m"] = _num(f"{source}: metrics.settle_band_m", me["settle_band_m"], 1e-4, 10.0)
+    events = data.get("events", [])
+    if not isinstance(events, list):
+        raise ScenarioError(f"{source}: events must be an array of tables ([[events]])")
+    out = []
+    for i, ev in enumerate(events):
+        where = f"{source}: events[{i}]"
+        if not isinstance(ev, dict):
+            raise ScenarioError(f"{where} must be a table")
+        kind = ev.get("kind")
+        if kind == "push":
+            _keys(where, ev, {"t", "kind", "velocity_m_s"})
+            out.append({"t": _num(f"{where}.t", ev.get("t"), 0.0, 600.0), "kind": "push",
+                        "velocity": np.array(_vec3(f"{where}.velocity_m_s", ev.get("velocity_m_s"), -10, 10))})
+        elif kind == "setpoint":
+            _keys(where, ev, {"t", "kind", "position_m"})
+            out.append({"t": _num(f"{where}.t", ev.get("t"), 0.0, 600.0), "kind": "setpoint",
+                        "position": _vec3(f"{where}.position_m", ev.get("position_m"), -100, 100)})
+        else:
+            raise ScenarioError(f"{where}.kind must be 'push' or 'setpoint', got {kind!r}")
+    kw["events"] = tuple(out)
+    try:
+        HoverGains(**kw["gains"])
+    except (TypeError, ValueError) as exc:
+        raise ScenarioError(f"{source}: [controller]: {exc}") from None
+    return Scenario(**kw)
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    """A scenario by name (``hover``, ``step``, ...: ``scenarios/<name>.toml``) or by path."""
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        p = SCENARIOS_DIR / f"{name_or_path}.toml"
+    if not p.is_file():
+        known = ", ".join(sorted(x.stem for x in SCENARIOS_DIR.glob("*.toml")))
+        raise ScenarioError(f"no scenario file {p} (scenarios: {known})")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
+    return from_dict(data, source=str(p))
+
+
+SCENARIOS = ("hover", "step", "tilt", "push", "gust", "open_loop", "hover_passive")

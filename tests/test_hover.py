@@ -1,0 +1,266 @@
+"""The hummingbird robot: model, wingbeat inputs, trim, closed-loop hover scenarios, scenario files."""
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from flapsim import scenario as scenario_mod
+from flapsim.hover import sim, trim
+from flapsim.hover.control import CascadedHover, HoverGains, Sensors
+from flapsim.hover.vehicle import Hummingbird
+from flapsim.hover.wingbeat import ModulatedWingbeat, WingbeatCommand
+from flapsim.paths import model_path
+
+
+# -- the model ----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("variant, nu", [("actuated", 18), ("passive", 12)])
+def test_model_counts_and_mass(variant, nu):
+    """Purdue hummingbird robot: 12.45 g (torso 10.907 g, wings 0.7707 g each; data.md section 4)."""
+    m = mujoco.MjModel.from_xml_path(str(model_path(f"hummingbird/hummingbird{'' if variant == 'actuated' else '_passive'}.xml")))
+    assert (m.nq, m.nv, m.nu, m.nbody, m.nsensor) == (13, 12, nu, 8, 4)
+    assert m.body_subtreemass[1] == pytest.approx(12.45e-3, rel=1e-3)
+    assert m.body_mass[m.body("torso").id] == pytest.approx(10.907e-3)
+    assert m.body_mass[m.body("wing_left").id] == pytest.approx(0.0626e-3 + 0.7081e-3)
+    np.testing.assert_allclose(m.body_inertia[m.body("torso").id], [4.2381e-6, 3.9702e-6, 2.44095e-6])
+    assert m.key("hover").id == 0
+
+
+def test_planform_reproduces_the_published_wing():
+    """R = 70 mm, mean chord 21.2 mm, r11 = 0.4508, r22 = 0.2842 (data.md section 4); the tabulated outline to 1.5 %."""
+    from flapsim.coupling import Aerodynamics
+
+    m = mujoco.MjModel.from_xml_path(str(model_path("hummingbird/hummingbird.xml")))
+    pf = Aerodynamics(m).wings[0].decl.wing.planform
+    R = pf.R
+    S = pf.area()
+    assert R == pytest.approx(0.070)
+    assert S / R == pytest.approx(0.0212, rel=0.015)
+    assert pf.integrate(lambda r: pf.chord(r) * r, pf.r_root, R) / (S * R) == pytest.approx(0.4508, rel=0.015)
+    assert pf.integrate(lambda r: pf.chord(r) * r * r, pf.r_root, R) / (S * R * R) == pytest.approx(0.2842, rel=0.015)
+
+
+@pytest.mark.parametrize("variant", ["actuated", "passive"])
+@pytest.mark.filterwarnings("ignore:flapsim. .* steps per wingbeat:RuntimeWarning")
+def test_scenes_step_without_mujoco_warnings(variant):
+    """Free flight at the default timestep for 10 wingbeats: no MuJoCo warning, no blow-up.
+
+    (The passive wing reaches its hinge limits, where its trailing edge turns back
+    more than twice a wingbeat; flapsim's resolution warning then counts those turns.)
+    """
+    hb = Hummingbird(variant)
+    hb.reset(WingbeatCommand(amplitude=1.25))
+    for _ in range(3000):  # 0.3 s
+        hb.step()
+    assert not any(w.number for w in hb.data.warning)
+    assert np.all(np.isfinite(hb.data.qpos))
+
+
+# -- wingbeat inputs ----------------------------------------------------------------------------------------
+def test_modulated_wingbeat_derivatives_and_smooth_command_changes():
+    pat = ModulatedWingbeat(WingbeatCommand(amplitude=1.0))
+    h = 1e-5
+    T = 1 / 34.0
+    ts = np.arange(0, 4 * T, h)
+    traj = []
+    for k, t in enumerate(ts):
+        if k == len(ts) // 3:
+            pat.command(WingbeatCommand(amplitude=1.2, differential=0.1, bias=0.05, split_cycle=0.05, frequency=34.0,
+                                        pitch_amplitude=0.6))
+        traj.append([pat(t)[side][key] for side in ("left", "right") for key in ("theta", "beta")])
+    traj = np.array(traj)  # (n, 4, 3)
+    for j in range(4):
+        q, qd, qdd = traj[:, j, 0], traj[:, j, 1], traj[:, j, 2]
+        fd = np.gradient(q, h)
+        fdd = np.gradient(qd, h)
+        assert np.max(np.abs(fd[2:-2] - qd[2:-2])) < 1e-3 * np.max(np.abs(qd))
+        assert np.max(np.abs(fdd[2:-2] - qdd[2:-2])) < 2e-3 * np.max(np.abs(qdd))
+        assert np.max(np.abs(np.diff(q))) < 0.01  # no jumps at the command change
+
+
+def test_split_cycle_lengthens_one_half_stroke():
+    s = 0.08
+    pat = ModulatedWingbeat(WingbeatCommand(amplitude=1.0, split_cycle=s))
+    ts = np.linspace(0, 1 / 34.0, 20001)[1:]
+    rate = np.array([pat(t)["left"]["theta"][1] for t in ts])
+    front_reversal = ts[np.flatnonzero(np.diff(np.sign(rate)) > 0)[0]]  # forward stroke ends: rate goes - to +
+    d = s
+    for _ in range(50):  # the warp's mid-cycle reversal: d = s (1 + cos 2 pi d) / 2
+        d = s * (1 + math.cos(2 * math.pi * d)) / 2
+    assert front_reversal * 34.0 == pytest.approx(0.5 + d, abs=1e-4)
+    assert d > 0.9 * s  # the forward stroke does last longer
+
+
+@pytest.mark.parametrize("kwargs", [dict(amplitude=2.0), dict(split_cycle=0.2), dict(frequency=-1.0),
+                                    dict(amplitude=1.5, bias=0.3), dict(pitch_amplitude=1.0)])
+def test_wingbeat_limits(kwargs):
+    with pytest.raises(ValueError, match="wingbeat"):
+        WingbeatCommand(**kwargs)
+
+
+# -- trim -------------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trimmed():
+    sc = scenario_mod.load("hover")
+    return sim.trim_for(sc.variant, sc.aero_config())
+
+
+def test_trim_balances_the_weight(trimmed):
+    assert np.max(np.abs(trimmed.residual[:3])) < 0.005 * trimmed.weight
+    assert np.max(np.abs(trimmed.residual[3:])) < 0.005 * trimmed.weight * 0.01
+    assert 0.5 < trimmed.command.amplitude < 1.55
+
+
+def test_symmetric_flapping_gives_no_roll_or_yaw_moment(trimmed):
+    hb = Hummingbird()
+    M = trim.mean_wrench(hb, trimmed.command, body_pitch=trimmed.body_pitch, free=False)
+    pitch_scale = abs(trimmed.derivatives[2, 2]) * 0.01  # the pitch moment of 0.01 rad of bias
+    assert abs(M[3]) < 1e-9 * pitch_scale and abs(M[5]) < 1e-9 * pitch_scale
+    # ... and a differential amplitude does roll it (the check can fail)
+    M = trim.mean_wrench(hb, dataclasses.replace(trimmed.command, differential=0.05), body_pitch=trimmed.body_pitch,
+                         free=False)
+    assert abs(M[3]) > 100 * pitch_scale * 1e-3
+
+
+# -- hover scenarios --------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def flown():
+    return {name: sim.run(scenario_mod.load(name)) for name in ("tilt", "push", "gust", "step", "open_loop")}
+
+
+@pytest.mark.slow
+def test_default_hover_six_seconds():
+    """After 1 s: position error RMS < 2 cm and tilt < 5 deg over the next 5 s, full model."""
+    r = sim.run(scenario_mod.load("hover"))
+    s = r.summary
+    assert s["sim_s"] == pytest.approx(6.0)
+    assert s["position_rms_m"] < 0.02
+    assert s["max_tilt_deg"] < 5.0
+
+
+def test_tilt_and_push_recover_within_5_cm_in_1_5_s(flown):
+    for name, t_event in (("tilt", 0.0), ("push", 0.5)):
+        s = flown[name].summary
+        assert s["settle_s"] - t_event < 1.5, name
+        assert s["position_max_m"] < 0.05, name
+        assert s["min_joint_limit_margin_rad"] > 0.0, name
+
+
+def test_gust_stays_within_10_cm(flown):
+    r = flown["gust"]
+    err = np.linalg.norm(r.position - r.setpoint, axis=1)
+    assert np.max(err[r.t >= 0.5]) < 0.10
+
+
+def test_step_moves_to_the_new_setpoint(flown):
+    """0.1 m sideways: within 5 cm of the new setpoint 2.5 s later, overshoot under 30 %, no joint limits.
+
+    (It overshoots by about 22 %: the attitude loop's lag makes the position loop underdamped.)
+    """
+    r = flown["step"]
+    assert r.setpoint[-1, 0] == pytest.approx(0.1)
+    after = r.t > 0.5
+    assert np.linalg.norm(r.position[-1] - r.setpoint[-1]) < 0.05
+    assert np.max(r.position[after, 0]) < 0.13
+    assert flown["step"].summary["min_joint_limit_margin_rad"] > 0
+
+
+def test_open_loop_hover_diverges_in_pitch(flown):
+    """Insect hover is unstable without feedback (data.md section 5): the trim alone tips over."""
+    r = flown["open_loop"]
+    assert np.max(np.abs(r.rpy_deg[:, 1])) > 20.0
+    growth = r.summary["open_loop_growth"]
+    assert growth["mode"] == "pitch" and 0.01 < growth["doubling_s"] < 0.3
+    assert flown["tilt"].summary["max_tilt_deg"] < 20.0
+
+
+def test_same_scenario_and_seed_give_identical_trajectories():
+    sc = dataclasses.replace(scenario_mod.load("hover"), seconds=0.25, position_noise_m=1e-3, gyro_noise_rad_s=0.01)
+    a, b = sim.run(sc), sim.run(sc)
+    np.testing.assert_array_equal(a.position, b.position)
+    np.testing.assert_array_equal(a.commands, b.commands)
+    c = sim.run(dataclasses.replace(sc, seed=1))
+    assert not np.array_equal(a.commands, c.commands)
+
+
+def test_a_user_controller_plugs_in():
+    class Hold:
+        rate_hz = 34.0
+
+        def __init__(self):
+            self.calls = 0
+
+        def reset(self, trim_, setpoint):
+            self.trim = trim_
+
+        def update(self, reading, setpoint):
+            self.calls += 1
+            return self.trim.command
+
+    ctl = Hold()
+    r = sim.run(dataclasses.replace(scenario_mod.load("hover"), seconds=0.2), controller=ctl)
+    assert ctl.calls == pytest.approx(0.2 * 34, abs=1)
+    assert r.summary["sim_s"] == pytest.approx(0.2)
+
+
+@pytest.mark.filterwarnings("ignore:flapsim. .* steps per wingbeat:RuntimeWarning")
+def test_passive_pitch_variant_trims_and_runs_stably():
+    sc = scenario_mod.load("hover_passive")
+    tr = sim.trim_for(sc.variant, sc.aero_config())
+    assert np.max(np.abs(tr.residual[:3])) < 0.005 * tr.weight
+    r = sim.run(dataclasses.replace(sc, seconds=0.3))
+    assert np.all(np.isfinite(r.position))
+
+
+def test_sensors_validate():
+    with pytest.raises(ValueError, match="delay"):
+        Sensors(delay=-1.0)
+    with pytest.raises(ValueError, match="gain"):
+        HoverGains(attitude_hz=float("nan"))
+
+
+# -- scenario files -----------------------------------------------------------------------------------------
+def test_every_shipped_scenario_loads():
+    for name in scenario_mod.SCENARIOS:
+        assert scenario_mod.load(name).name == name
+
+
+@pytest.mark.parametrize(
+    "data, words",
+    [
+        ({"secnds": 1.0}, r"unknown key\(s\) \['secnds'\]"),
+        ({"start": {"position": [0, 0, 1]}}, r"\[start\]: unknown key\(s\) \['position'\]"),
+        ({"seconds": -1.0}, "seconds must be a number in"),
+        ({"seconds": "6"}, "seconds must be a number"),
+        ({"variant": "quadrotor"}, "variant must be"),
+        ({"start": {"rpy_deg": [0, 100, 0]}}, r"start.rpy_deg values must lie in"),
+        ({"start": {"position_m": [0, 0]}}, "three numbers"),
+        ({"controller": {"attitude_hz": -2.0}}, "controller.attitude_hz"),
+        ({"controller": {"attitude_gain": 2.0}}, r"\[controller\]: unknown key"),
+        ({"sensors": {"delay_s": 5.0}}, "sensors.delay_s"),
+        ({"aero": {"components": ["quasi_steady", "viscous"]}}, r"unknown \['viscous'\]"),
+        ({"aero": {"kutta_fraction": 2.0}}, "kutta_fraction"),
+        ({"events": [{"t": 1.0, "kind": "explode"}]}, r"events\[0\].kind must be"),
+        ({"events": [{"t": 1.0, "kind": "push", "velocity_m_s": [0, 0, 0], "force": 1}]}, r"events\[0\]: unknown"),
+        ({"wind": {"gust": [1, 0, 0]}}, r"\[wind\]: unknown key"),
+        ({"open_loop": "yes"}, "open_loop must be true or false"),
+    ],
+)
+def test_bad_scenarios_are_rejected_with_the_key_named(data, words):
+    with pytest.raises(scenario_mod.ScenarioError, match=words):
+        scenario_mod.from_dict(data, source="test.toml")
+
+
+def test_scenario_files_are_parsed_not_executed(tmp_path):
+    bad = tmp_path / "evil.toml"
+    bad.write_text('name = "__import__(\'os\').system(\'false\')"\nseconds = 0.1\n')
+    sc = scenario_mod.load(bad)
+    assert sc.name.startswith("__import__")  # just a string
+    broken = tmp_path / "broken.toml"
+    broken.write_text("seconds = = 1\n")
+    with pytest.raises(scenario_mod.ScenarioError, match="not valid TOML"):
+        scenario_mod.load(broken)
+    with pytest.raises(scenario_mod.ScenarioError, match="no scenario file"):
+        scenario_mod.load("nonexistent")
