@@ -156,4 +156,20 @@ def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
         assert p in paths, p
     t, rows = temporal["/world/body"]
     assert len(t) == len(r.t)  # one point per controller update
-    np.testing.assert_allclose(np.array(rows["Points3D:positions"])[:, 0], r.position, rtol=1e-12)
+    pts = np.array([row[0] for row in rows["Points3D:positions"]])[np.argsort(t)]
+    np.testing.assert_allclose(pts, r.position, rtol=1e-6, atol=1e-9)  # Rerun stores positions as float32
+
+
+def test_no_static_component_shadows_a_temporal_one(recorded):
+    """Rerun shows static data in place of temporal data of the same component: they must not overlap."""
+    from rerun.chunk import RrdReader
+
+    path = recorded[0]
+    static, temporal = {}, {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for ch in RrdReader(str(path)).stream():
+            cols = {n for n in ch.to_record_batch().schema.names if ":" in n and not n.startswith("rerun.")}
+            (static if ch.is_static else temporal).setdefault(ch.entity_path, set()).update(cols)
+    for entity, cols in temporal.items():
+        assert not (cols & static.get(entity, set())), entity

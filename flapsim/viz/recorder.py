@@ -244,9 +244,10 @@ class RerunRecorder:
                 names=["downwash u_i (m/s)", "distance s (semichords/100)", "strokes/10"]), static=True)
             radius = 0.012 * w.decl.wing.R
             for comp in SERIES:
+                # colours and radii only: static data would shadow the per-step vectors of the same component
                 self.rec.log(f"world/forces/{w.name}/{comp}",
-                             rr.Arrows3D(vectors=[[0, 0, 0]], colors=[COLORS[comp]],
-                                         radii=[radius * (1.6 if comp == "total" else 1.0)]), static=True)
+                             rr.Arrows3D.from_fields(colors=[COLORS[comp]],
+                                                     radii=[radius * (1.6 if comp == "total" else 1.0)]), static=True)
 
     def _alloc(self) -> None:
         B, nb = self.batch, len(self._bodies)
@@ -368,7 +369,7 @@ class RerunRecorder:
         t0 = time.perf_counter()
         idx = [rr.TimeColumn("sim_time", duration=self._t[:n])]
         send = self.rec.send_columns
-        derived = [self._derive(raw, n) for raw in self._raw]
+        derived = [self._derive(k, n) for k in range(len(self._raw))]
         if self.force_scale is None:
             # typical, not peak, forces get a visible length: the 95th percentile is drawn 0.6 R long
             typical = max(float(np.percentile(np.linalg.norm(d["vec"][:, -1], axis=-1), 95)) for d in derived)
@@ -417,10 +418,10 @@ class RerunRecorder:
         self._rows = 0
         self._wall += time.perf_counter() - t0
 
-    def _derive(self, raw, n) -> dict:
-        """Batched: every component's force vector, lift, drag and point of action for ``n`` rows."""
-        wing_idx = self._raw.index(raw)
-        wing = self.aero.wings[wing_idx].decl.wing
+    def _derive(self, k: int, n: int) -> dict:
+        """Batched: every component's force vector, lift, drag and point of action of wing ``k`` for ``n`` rows."""
+        raw = self._raw[k]
+        wing = self.aero.wings[k].decl.wing
         arr = raw["arr"][:n]  # (n, C, 3, strips)
         fr = raw["frame"][:n]
         FN, FP, M = arr[:, :, 0], arr[:, :, 1], arr[:, :, 2]
