@@ -105,7 +105,7 @@ def _keys(where, table, allowed):
 
 
 _GAIN_RANGES = {f.name: (0.0, 1000.0) for f in dataclasses.fields(HoverGains)}
-_GAIN_RANGES.update(rate_hz=(1.0, 1000.0), max_tilt_deg=(1.0, 60.0), max_vertical_accel=(0.1, 50.0), integral_band_m=(0.0, 10.0), position_damping=(0.0, 5.0),
+_GAIN_RANGES.update(rate_hz=(1.0, 1000.0), max_tilt_deg=(1.0, 60.0), max_vertical_accel=(0.1, 50.0), integral_band_m=(0.0, 10.0), reference_hz=(0.0, 100.0), position_damping=(0.0, 5.0),
                     altitude_damping=(0.0, 5.0), attitude_damping=(0.0, 5.0), yaw_damping=(0.0, 5.0))
 
 

@@ -155,15 +155,16 @@ def test_gust_stays_within_10_cm(flown):
 
 
 def test_step_moves_to_the_new_setpoint(flown):
-    """0.1 m sideways: within 5 cm of the new setpoint 2.5 s later, overshoot under 30 %, no joint limits.
+    """0.1 m sideways: within 2 cm of the new setpoint 2.5 s later, overshoot under 10 %, no joint limits.
 
-    (It overshoots by about 22 %: the attitude loop's lag makes the position loop underdamped.)
+    (Through the controller's reference model; a raw step overshot by 22 %, the attitude loop's lag
+    making the position loop underdamped.)
     """
     r = flown["step"]
     assert r.setpoint[-1, 0] == pytest.approx(0.1)
     after = r.t > 0.5
-    assert np.linalg.norm(r.position[-1] - r.setpoint[-1]) < 0.05
-    assert np.max(r.position[after, 0]) < 0.13
+    assert np.linalg.norm(r.position[-1] - r.setpoint[-1]) < 0.02
+    assert np.max(r.position[after, 0]) < 0.11
     assert flown["step"].summary["min_joint_limit_margin_rad"] > 0
 
 

@@ -178,6 +178,10 @@ class HoverGains:
         Largest commanded vertical acceleration, m/s^2.
     integral_band_m : float
         The position error is integrated only while it is smaller than this, m (anti-windup).
+    reference_hz : float
+        Setpoint changes pass through a critically damped second-order reference model of this
+        natural frequency, whose position, velocity and acceleration the position loop follows, Hz;
+        0 for none (steps go straight in).
     """
 
     rate_hz: float = 68.0
@@ -194,6 +198,7 @@ class HoverGains:
     max_tilt_deg: float = 25.0
     max_vertical_accel: float = 4.0
     integral_band_m: float = 0.04
+    reference_hz: float = 0.6
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -217,12 +222,29 @@ class CascadedHover:
         self.trim = trim
         self._alloc = np.linalg.inv(trim.derivatives)  # (F_z, M_x, M_y, M_z) -> inputs
         self._int = np.zeros(3)
+        self._ref = None  # reference model state: position, velocity (m, m/s)
         self.last = {}
+
+    def _reference(self, sp: np.ndarray, start: np.ndarray, dt: float):
+        """Position, velocity and acceleration of the reference model driven by the setpoint."""
+        g = self.gains
+        if g.reference_hz <= 0:
+            return sp, np.zeros(3), np.zeros(3)
+        if self._ref is None:
+            self._ref = [start.copy(), np.zeros(3)]
+        w = 2 * math.pi * g.reference_hz
+        p, v = self._ref
+        a = w * w * (sp - p) - 2 * w * v
+        v = v + a * dt  # semi-implicit Euler, stable for w dt < 2
+        p = p + v * dt
+        self._ref = [p, v]
+        return p, v, a
 
     def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
         g = self.gains
         dt = 1.0 / self.rate_hz
-        e = np.asarray(sp.position, dtype=float) - r.position
+        p_ref, v_ref, a_ref = self._reference(np.asarray(sp.position, dtype=float), r.position, dt)
+        e = p_ref - r.position
         wp, wz = 2 * math.pi * g.position_hz, 2 * math.pi * g.altitude_hz
         # integrate only near the setpoint (anti-windup: no integral build-up during a large move)
         near = np.array([abs(e[0]) < g.integral_band_m, abs(e[1]) < g.integral_band_m, abs(e[2]) < g.integral_band_m])
@@ -230,8 +252,8 @@ class CascadedHover:
         self._int = np.clip(self._int, -0.2, 0.2)
         ki = np.array([2 * math.pi * g.position_integral_hz * wp * wp] * 2 + [2 * math.pi * g.altitude_integral_hz * wz * wz])
         a = (np.array([wp * wp, wp * wp, wz * wz]) * e - np.array([2 * g.position_damping * wp] * 2
-                                                                  + [2 * g.altitude_damping * wz]) * r.velocity
-             + ki * self._int)
+                                                                  + [2 * g.altitude_damping * wz]) * (r.velocity - v_ref)
+             + ki * self._int + a_ref)
         a[2] = min(max(a[2], -g.max_vertical_accel), g.max_vertical_accel)
         max_a = G * math.tan(math.radians(g.max_tilt_deg))
         ah = np.hypot(a[0], a[1])
