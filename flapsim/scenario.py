@@ -9,6 +9,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     seed = 0                      # sensor noise
     open_loop = false             # true: the trim command without feedback
     rrd_every = 10                # with --rrd: log every N-th step
+    hold_beats = 1                # wingbeats flapped with the body held before t = 0
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -120,6 +121,7 @@ class Scenario:
     seed: int = 0
     open_loop: bool = False
     rrd_every: int = 10
+    hold_beats: int = 1
     start_position: tuple = (0.0, 0.0, 0.3)
     start_rpy_deg: tuple = (0.0, 0.0, 0.0)
     start_velocity: tuple = (0.0, 0.0, 0.0)
@@ -163,7 +165,7 @@ class Scenario:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
 
-_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "start", "setpoint",
+_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "hold_beats", "start", "setpoint",
         "controller", "sensors", "wind", "aero", "metrics", "events"}
 
 
@@ -191,6 +193,8 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
         kw["open_loop"] = data["open_loop"]
     if "rrd_every" in data:
         kw["rrd_every"] = _int(f"{source}: rrd_every", data["rrd_every"], 1, 100000)
+    if "hold_beats" in data:
+        kw["hold_beats"] = _int(f"{source}: hold_beats", data["hold_beats"], 0, 100)
     st = data.get("start", {})
     _keys(f"{source}: [start]", st, {"position_m", "rpy_deg", "velocity_m_s"})
     if "position_m" in st:

@@ -82,6 +82,13 @@ def test_every_nth_step_keeps_the_reversals(tmp_path):
     assert len(reversal_times) >= 2 and phase[-1] > 2
 
 
+def _robofly():
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    return m, d, Aerodynamics(m)
+
+
 def _driven(m, d, aero, steps):
     pat, servos = robofly.pattern(), robofly._servo_targets(m)
     for _ in range(steps):
@@ -94,10 +101,7 @@ def test_a_run_that_fails_part_way_leaves_a_readable_file(tmp_path):
     from flapsim.viz import RerunRecorder
 
     path = tmp_path / "failed.rrd"
-    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    aero = Aerodynamics(m)
+    m, d, aero = _robofly()
     with pytest.raises(RuntimeError, match="boom"):
         with RerunRecorder(path, aero, batch=100):
             for i, _ in enumerate(_driven(m, d, aero, 1000)):
@@ -112,10 +116,7 @@ def test_a_killed_run_keeps_everything_up_to_the_last_flush(tmp_path):
     from flapsim.viz import RerunRecorder
 
     path = tmp_path / "killed.rrd"
-    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
-    aero = Aerodynamics(m)
+    m, d, aero = _robofly()
     rec = RerunRecorder(path, aero, batch=100)
     for _ in _driven(m, d, aero, 250):
         pass

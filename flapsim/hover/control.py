@@ -26,7 +26,7 @@ import numpy as np
 
 from .trim import Trim
 from .vehicle import Measurement
-from .wingbeat import LIMITS, WingbeatCommand
+from .wingbeat import WingbeatCommand
 
 __all__ = ["Setpoint", "Reading", "Sensors", "HoverGains", "CascadedHover", "OpenLoop"]
 
@@ -101,8 +101,12 @@ class Sensors:
             self._sum -= self._win.popleft()[1]
 
     def read(self, t: float) -> Reading | None:
-        """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet."""
-        if self._win:
+        """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet.
+
+        Nothing is reported until the window has filled once (a partial window
+        would pass the in-beat rocking straight to the controller).
+        """
+        if self._win and self._win[-1][0] - self._win[0][0] >= self.window * (1 - 1e-6) - 2e-4:
             mean = self._sum / len(self._win)
             pos, gyro = mean[:3].copy(), mean[7:].copy()
             R = _quat_to_matrix(mean[3:7])  # the normalised mean quaternion: the window's mean attitude
@@ -275,22 +279,10 @@ class CascadedHover:
         thrust = self.mass * (G + a[2]) / max(R[2, 2], 0.5) - self.trim.weight
         du = self._alloc @ np.array([thrust, M[0], M[1], M[2]])
         c = self.trim.command
-        cmd = _clip_command(c, du)
+        cmd = c.changed(amplitude=du[0], differential=du[1], bias=du[2], split_cycle=du[3])
         self.last = {"position_error_m": e, "attitude_error_rad": e_R, "moment_Nm": M, "thrust_N": thrust,
                      "roll_des": roll_des, "pitch_des": pitch_des}
         return cmd
-
-
-def _clip_command(c: WingbeatCommand, du) -> WingbeatCommand:
-    """``c`` moved by ``du`` (amplitude, differential, bias, split), saturated at the limits."""
-    vals = dict(zip(LIMITS, c.as_tuple()))
-    for name, d in zip(("amplitude", "differential", "bias", "split_cycle"), du):
-        lo, hi = LIMITS[name]
-        vals[name] = min(max(vals[name] + float(d), lo), hi)
-    excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
-    if excess > 0:
-        vals["amplitude"] -= excess + 1e-9
-    return WingbeatCommand(**vals)
 
 
 class OpenLoop:

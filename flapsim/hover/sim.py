@@ -85,6 +85,14 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every)
     m, d = hb.model, hb.data
     h = m.opt.timestep
+    # as in the trim: the wings flap for whole wingbeats with the body held, so that the servos, the
+    # passive hinges and the wake are on their periodic motion when the body is released
+    hold_q, hold_v = d.qpos[:7].copy(), d.qvel[:6].copy()
+    for _ in range(int(round(sc.hold_beats / tr.command.frequency / h))):
+        hb.step()
+        d.qpos[:7], d.qvel[:6] = hold_q, hold_v
+    t0 = float(d.time)
+    mujoco.mj_forward(m, d)
     n = int(round(sim_s / h))
     ctrl_every = max(1, int(round(1.0 / (controller.rate_hz * h))))
     events = sorted(sc.events, key=lambda e: e["t"])
@@ -97,7 +105,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     last_print = wall0
     try:
         for i in range(n):
-            t = d.time
+            t = d.time - t0  # scenario time
             while ev_i < len(events) and events[ev_i]["t"] <= t + 1e-12:
                 ev = events[ev_i]
                 if ev["kind"] == "push":
@@ -107,7 +115,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 ev_i += 1
             sensors.sample(hb.measure())
             if i % ctrl_every == 0:
-                reading = sensors.read(t)
+                reading = sensors.read(d.time)
                 if reading is not None:
                     cmd = controller.update(reading, sp)
                     hb.pattern.command(cmd)
@@ -155,7 +163,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     summary = {
         "scenario": sc.name,
         "variant": sc.variant,
-        "sim_s": float(d.time),
+        "sim_s": float(d.time) - t0,
         "wall_s": wall,
         "position_rms_m": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else float("nan"),
         "position_max_m": float(np.max(err[after])) if np.any(after) else float("nan"),
@@ -163,7 +171,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "settle_s": settle,
         "settle_band_m": band,
         "settle_after_s": sc.settle_after_s,
-        "mean_aero_power_W": power / max(float(d.time), 1e-12),
+        "mean_aero_power_W": power / max(float(d.time) - t0, 1e-12),
         "min_joint_limit_margin_rad": worst_margin,
         "trim": tr.as_dict(),
         "open_loop": bool(sc.open_loop),

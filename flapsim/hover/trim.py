@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from .vehicle import SIDES, Hummingbird
-from .wingbeat import LIMITS, WingbeatCommand
+from .wingbeat import WingbeatCommand
 
 __all__ = ["Trim", "TrimError", "mean_wrench", "solve", "INPUTS", "OUTPUTS"]
 
@@ -133,13 +133,7 @@ class TrimError(RuntimeError):
 
 def _with(cmd: WingbeatCommand, **changes) -> WingbeatCommand:
     """``cmd`` with ``changes``, saturated at the wingbeat limits."""
-    vals = {**dict(zip(LIMITS, cmd.as_tuple())), **changes}
-    for name, (lo, hi) in LIMITS.items():
-        vals[name] = min(max(float(vals[name]), lo), hi)
-    excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
-    if excess > 0:
-        vals["amplitude"] -= excess + 1e-9
-    return WingbeatCommand(**vals)
+    return WingbeatCommand.saturated(**{**dataclasses.asdict(cmd), **changes})
 
 
 def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, tol_force: float = 2e-3,
@@ -178,7 +172,7 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
         dx = np.linalg.solve(J, -r)
         scale = min(1.0, 0.2 / max(np.max(np.abs(dx)), 1e-12))  # no step larger than 0.2 rad
         x = x + scale * dx
-        cmd = _with(cmd, amplitude=float(x[0]), bias=float(x[1])).clipped()
+        cmd = _with(cmd, amplitude=float(x[0]), bias=float(x[1]))
         x[0], x[1] = cmd.amplitude, cmd.bias
         wrench, r = residual(cmd, float(x[2]))
     if not np.all(np.abs(r) < 10 * tol_force):

@@ -62,13 +62,26 @@ class WingbeatCommand:
         if self.amplitude + abs(self.differential) / 2 + abs(self.bias) > 1.63:
             raise ValueError("wingbeat amplitude + |differential|/2 + |bias| exceeds the stroke limit 1.63 rad")
 
-    def clipped(self) -> "WingbeatCommand":
-        """The nearest command within the limits (a controller's saturation)."""
-        vals = {n: min(max(getattr(self, n), lo), hi) for n, (lo, hi) in LIMITS.items()}
+    @staticmethod
+    def saturated(**values) -> "WingbeatCommand":
+        """A command from ``values`` (missing ones at their defaults), each saturated at its limits,
+        with the amplitude reduced if the stroke would pass its 1.63 rad joint limit."""
+        unknown = set(values) - set(LIMITS)
+        if unknown:
+            raise ValueError(f"unknown wingbeat input(s) {sorted(unknown)}; known: {list(LIMITS)}")
+        vals = {**dataclasses.asdict(WingbeatCommand()), **values}
+        vals = {n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in LIMITS.items()}
         excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
         if excess > 0:
             vals["amplitude"] -= excess + 1e-9
         return WingbeatCommand(**vals)
+
+    def changed(self, **deltas) -> "WingbeatCommand":
+        """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
+        vals = dataclasses.asdict(self)
+        for name, d in deltas.items():
+            vals[name] = vals[name] + float(d)
+        return WingbeatCommand.saturated(**vals)
 
     def as_tuple(self) -> tuple:
         return tuple(getattr(self, n) for n in LIMITS)

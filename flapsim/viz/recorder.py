@@ -150,7 +150,7 @@ class RerunRecorder:
         mujoco.mj_kinematics(m, d)
         w0 = self.aero.wings[0]
         target = d.xpos[w0.body] + d.xmat[w0.body].reshape(3, 3) @ w0.decl.origin
-        span = max(w.decl.wing.R for w in self.aero.wings)
+        span = max(max(w.decl.wing.R for w in self.aero.wings), 0.15)  # small vehicles: stand back far enough
         eye = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=target + span * np.array([1.3, -1.6, 1.0]),
                                 look_target=target - np.array([0.0, 0.0, 0.3 * span]), eye_up=[0.0, 0.0, 1.0],
                                 tracking_entity=self._tracked())
@@ -275,7 +275,7 @@ class RerunRecorder:
         if name not in self._extra_names:
             self._extra_names[name] = tuple(names) if names is not None else tuple(str(i) for i in range(v.size))
             self.rec.log(f"plots/extra/{name}", self.rr.SeriesLines(names=list(self._extra_names[name])), static=True)
-            self._extra[name] = []
+            self._extra[name] = [np.full(v.size, np.nan)] * self._rows  # rows of this batch logged before it
         self._pending_extra = getattr(self, "_pending_extra", {})
         self._pending_extra[name] = v
 
