@@ -153,7 +153,8 @@ def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
     r = sim.run(sc, rrd=path)
     temporal, paths = read(path)
     for p in ("/world/body", "/world/setpoint", "/world/body_path", "/plots/extra/wingbeat", "/plots/extra/position_m",
-              "/world/bodies/torso", "/world/forces/left/total", "/world/forces/right/total", "/plots/left/lift"):
+              "/world/bodies/torso", "/world/forces/left/total", "/world/forces/right/total", "/plots/left/lift",
+              "/plots/extra/attitude_deg", "/plots/extra/position_error_m", "/plots/extra/attitude_error_rad"):
         assert p in paths, p
     t, rows = temporal["/world/body"]
     assert len(t) == len(r.t)  # one point per controller update

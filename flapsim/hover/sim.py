@@ -135,6 +135,11 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                     recorder.log_scalars("setpoint_m", sp.position, names=["x", "y", "z"])
                     recorder.log_scalars("wingbeat", cmd.as_tuple()[:4],
                                          names=["amplitude", "differential", "bias", "split_cycle"])
+                    recorder.log_scalars("attitude_deg", rows_rpy[-1], names=["roll", "pitch", "yaw"])
+                    recorder.log_scalars("position_error_m", np.asarray(sp.position) - com, names=["x", "y", "z"])
+                    last = getattr(controller, "last", {}) or {}
+                    if "attitude_error_rad" in last:
+                        recorder.log_scalars("attitude_error_rad", last["attitude_error_rad"], names=["x", "y", "z"])
             hb.drive()
             hb.aero.apply(d)
             for w in hb.aero.wings:
