@@ -17,7 +17,6 @@ import statistics
 import time
 
 import mujoco
-import numpy as np
 
 __all__ = ["main", "measure"]
 

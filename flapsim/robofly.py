@@ -298,12 +298,10 @@ def stage_key(name: str) -> str:
 
 
 def save_traces(path: Path, runs: dict) -> Path:
-    """Traces file keys are ``<stage_key>__t``, ``__lift``, ``__drag``, ``__lift_<component>``, ``__drag_<component>``."""
-    return _save(path, runs)
+    """Write every stage's lift and drag traces, total and per component, to an NPZ file.
 
-
-def _save(path: Path, runs: dict) -> Path:
-    """Write every stage's lift and drag traces, total and per component, to an NPZ file."""
+    Keys: ``<stage_key>__t``, ``__lift``, ``__drag``, ``__lift_<component>``, ``__drag_<component>``.
+    """
     arrays = {}
     for name, r in runs.items():
         key = stage_key(name)

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from flapsim import COMPONENT_NAMES, AeroConfig, StripKinematics, WingAero
+from flapsim import AeroConfig, StripKinematics, WingAero
 from flapsim.coupling import Aerodynamics, DeclarationError, DmControlHook, NonFiniteForceError
 from flapsim.paths import model_path
 from flapsim.robofly import pattern
@@ -96,6 +96,9 @@ def test_wrench_is_moved_to_the_centre_of_mass():
     ws = aero.wing("robofly")
     b = m.body("wing").id
     force, torque = _strip_wrench_reference(ws, d.xipos[b])
+    F_N, F_P, _ = ws.loads._total
+    np.testing.assert_allclose(ws.strip_forces(), [F_N[i] * ws.normal - F_P[i] * ws.chord for i in range(F_N.size)],
+                               rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(d.xfrc_applied[b, :3], force, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(d.xfrc_applied[b, 3:], torque, rtol=1e-10, atol=1e-14)
 

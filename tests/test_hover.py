@@ -9,7 +9,7 @@ import pytest
 
 from flapsim import scenario as scenario_mod
 from flapsim.hover import sim, trim
-from flapsim.hover.control import CascadedHover, HoverGains, Sensors
+from flapsim.hover.control import HoverGains, Sensors
 from flapsim.hover.vehicle import Hummingbird
 from flapsim.hover.wingbeat import ModulatedWingbeat, WingbeatCommand
 from flapsim.paths import model_path

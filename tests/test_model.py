@@ -142,7 +142,6 @@ def test_reversal_resets_the_wake_state():
     aero = WingAero(WING, rho=880.0)
     dt = 1 / F / 300
     st = aero.initial_state()
-    prev_input = None
     for i in range(400):
         kin = StripKinematics.from_angles(WING, **harmonic(i * dt))
         before = st.copy()
@@ -331,6 +330,7 @@ def test_kelvin_and_the_sign_of_the_returning_wake():
     dt = 1 / F / 300
     st = aero.initial_state()
     kussner_lift = []
+    before_gamma = st.gamma_prev.copy()
     for i in range(1400):
         L = aero.step(st, StripKinematics.from_angles(WING, **harmonic(i * dt)), dt)
         if L.stroke == 1 and L.reversal:

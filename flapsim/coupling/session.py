@@ -450,7 +450,6 @@ class _Registry:
     """The process-wide control callback, dispatching on the MjData address."""
 
     sessions: dict[int, tuple] = {}
-    previous = None
     c_function = None
 
     @classmethod

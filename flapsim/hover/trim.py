@@ -20,7 +20,7 @@ import math
 import mujoco
 import numpy as np
 
-from .vehicle import SIDES, Hummingbird
+from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
 
 __all__ = ["Trim", "TrimError", "mean_wrench", "solve", "INPUTS", "OUTPUTS"]
@@ -191,11 +191,3 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
         evals += 1
         D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / step
     return Trim(cmd, pitch, wrench, D, weight, beats, evals)
-
-
-def symmetric_moments(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: float = 0.0) -> np.ndarray:
-    """Mean roll and yaw moments (N m) of a left-right symmetric command (zero by symmetry)."""
-    return mean_wrench(vehicle, command, body_pitch=body_pitch)[[3, 5]]
-
-
-__all__ += ["symmetric_moments", "SIDES"]
