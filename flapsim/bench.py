@@ -27,10 +27,10 @@ def _bare(model, steps):
 
     d = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, d, 0)
-    pat, servos = robofly.pattern(), robofly._servo_targets(model)
+    pat, drive = robofly.pattern(), robofly.servos(model)
     t0 = time.perf_counter()
     for _ in range(steps):
-        robofly._drive(d, servos, pat, d.time)
+        drive.apply(d, pat(d.time))
         mujoco.mj_step(model, d)
     return (time.perf_counter() - t0) / steps
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from .aero import COMPONENT_NAMES, AeroConfig, Components
 from .coupling import Aerodynamics
+from .coupling.servos import JointServos
 from .kinematics import PitchShape, StrokeShape, WingbeatPattern
 from .paths import model_path
 
@@ -107,25 +108,13 @@ def _load(timestep: float | None, strips: int | None) -> mujoco.MjModel:
     return model
 
 
-def _servo_targets(model: mujoco.MjModel):
-    """(joint qpos address, position/velocity/acceleration actuator ids) for stroke, deviation, pitch."""
-    out = {}
-    for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch")):
-        out[key] = (int(model.jnt_qposadr[model.joint(joint).id]), model.actuator(f"{joint}_p").id,
-                    model.actuator(f"{joint}_v").id, model.actuator(f"{joint}_a").id,
-                    float(model.actuator_gear[model.actuator(f"{joint}_a").id, 0]))
-    return out
+#: Robofly's driven joints and the pattern angle each follows (joint angle = paper angle).
+JOINTS = {"stroke": "theta", "deviation": "psi", "pitch": "beta"}
 
 
-def _drive(data, servos, pat, t):
-    """Command angle, rate and (through the armature) acceleration of each joint (joint = paper angle)."""
-    q = pat(t)
-    for key, (_, p, v, a, gear) in servos.items():
-        ang, rate, acc = q[key]
-        data.ctrl[p] = ang
-        data.ctrl[v] = rate
-        data.ctrl[a] = acc  # motor torque gear*ctrl = armature * acceleration
-    return q
+def servos(model: mujoco.MjModel) -> JointServos:
+    """The servos of Robofly's three joints (build them before the aerodynamics, see JointServos)."""
+    return JointServos(model, JOINTS)
 
 
 def run(
@@ -157,9 +146,9 @@ def run(
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("start").id)
     pat = pattern(timing, start_phase)
-    servos = _servo_targets(model)
+    drive = servos(model)
     q0 = pat(0.0)
-    for key, (adr, *_r) in servos.items():
+    for key, adr in drive.qpos_addresses().items():  # qpos and qvel addresses coincide for hinges from the root
         data.qpos[adr], data.qvel[adr] = q0[key][0], q0[key][1]
     cfg = config or AeroConfig(components=Components.only(*components), kutta_fraction=kutta_fraction)
     wing_body = model.body("wing").id
@@ -190,7 +179,7 @@ def run(
     worst = 0.0
     wall0 = time.perf_counter()
     try:
-        worst = _loop(n, data, model, servos, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by)
+        worst = _loop(n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by)
     except BaseException:
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(data.time)})
@@ -209,10 +198,12 @@ def run(
     return out
 
 
-def _loop(n, data, model, servos, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
+def _loop(n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
     worst = 0.0
+    adrs = drive.qpos_addresses()
     for i in range(n):
-        q = _drive(data, servos, pat, data.time)
+        q = pat(data.time)
+        drive.apply(data, q)
         if recorder is not None:
             recorder.log_scalars("commanded_deg", [math.degrees(q[k][0]) for k in ("theta", "psi", "beta")],
                                  names=["theta", "psi", "beta"])
@@ -237,7 +228,7 @@ def _loop(n, data, model, servos, pat, aero, recorder, probe, wing_body, t_out, 
             sgn = math.copysign(1.0, data.qvel[0]) if data.qvel[0] != 0.0 else 1.0
             lift[i], drag[i] = F @ up, -(F @ H) * sgn
         t_out[i] = data.time
-        for key, (adr, *_rest) in servos.items():
+        for key, adr in adrs.items():
             worst = max(worst, abs(data.qpos[adr] - q[key][0]))
         mujoco.mj_step(model, data)
     return worst

@@ -90,9 +90,9 @@ def _robofly():
 
 
 def _driven(m, d, aero, steps):
-    pat, servos = robofly.pattern(), robofly._servo_targets(m)
+    pat, drive = robofly.pattern(), robofly.servos(m)
     for _ in range(steps):
-        robofly._drive(d, servos, pat, d.time)
+        drive.apply(d, pat(d.time))
         aero.step(d)
         yield
 

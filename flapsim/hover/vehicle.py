@@ -12,6 +12,7 @@ import numpy as np
 
 from ..aero import AeroConfig
 from ..coupling import Aerodynamics
+from ..coupling.servos import JointServos
 from ..paths import model_path
 from .wingbeat import ModulatedWingbeat, WingbeatCommand
 
@@ -68,22 +69,10 @@ class Hummingbird:
         self.model = mujoco.MjModel.from_xml_path(str(self.model_file))
         self.data = mujoco.MjData(self.model)
         m = self.model
-        # joint inertia for the feed-forward, before flapsim adds its stabiliser's armature
-        mujoco.mj_resetDataKeyframe(m, self.data, m.key(KEYFRAME).id)
-        mujoco.mj_forward(m, self.data)
-        M = np.zeros((m.nv, m.nv))
-        mujoco.mj_fullM(m, self.data, M)  # mujoco 4: (m, d, dst)
-        self._servos = []  # (side, angle key, qpos adr, pos id, vel id, ff id, inertia, stiffness, springref)
-        for side in SIDES:
-            for key, joint in (("theta", f"stroke_{side}"), ("psi", f"deviation_{side}"), ("beta", f"pitch_{side}")):
-                j = m.joint(joint)
-                try:
-                    ids = tuple(m.actuator(f"{joint}_{s}").id for s in ("p", "v", "a"))
-                except KeyError:
-                    continue  # passive joint
-                dof = int(j.dofadr[0])
-                self._servos.append((side, key, int(j.qposadr[0]), *ids, float(M[dof, dof]),
-                                     float(m.jnt_stiffness[j.id]), float(m.qpos_spring[j.qposadr[0]])))
+        # before the aerodynamics add their stabiliser's armature (see JointServos)
+        self.servos = JointServos(m, {f"{joint}_{side}": (side, key) for side in SIDES
+                                      for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch"))},
+                                  keyframe=m.key(KEYFRAME).id)
         self.aero = Aerodynamics(m, config=config, wind=wind)
         self.torso = m.body(TORSO).id
         self.mass = float(m.body_subtreemass[self.torso])
@@ -91,6 +80,9 @@ class Hummingbird:
         self._sensor = {n: (int(m.sensor(n).adr[0]), int(m.sensor(n).dim[0]))
                         for n in ("gyro", "accelerometer", "position", "orientation")}
         self.pattern: ModulatedWingbeat | None = None
+        limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in ("stroke", "pitch")]
+        self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
+        self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
 
     # -- state -------------------------------------------------------------------
     def reset(self, command: WingbeatCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
@@ -105,7 +97,7 @@ class Hummingbird:
         d.qvel[:3] = velocity
         self.pattern = ModulatedWingbeat(command, t0=0.0)
         targets = self.pattern(0.0)
-        for side, key, adr, *_ in self._servos:
+        for (side, key), adr in self.servos.qpos_addresses().items():
             d.qpos[adr] = targets[side][key][0]
         for side in SIDES:  # passive pitch starts at the pattern's angle too
             adr = int(m.joint(f"pitch_{side}").qposadr[0])
@@ -115,13 +107,8 @@ class Hummingbird:
 
     def drive(self) -> dict:
         """Set every servo's controls from the pattern at the current time; return the targets."""
-        d = self.data
-        targets = self.pattern(d.time)
-        for side, key, adr, p, v, a, inertia, k, ref in self._servos:
-            ang, rate, acc = targets[side][key]
-            d.ctrl[p] = ang
-            d.ctrl[v] = rate
-            d.ctrl[a] = inertia * acc + k * (ang - ref)  # feed-forward: inertia and the drive spring
+        targets = self.pattern(self.data.time)
+        self.servos.apply(self.data, {(side, key): targets[side][key] for side in SIDES for key in targets[side]})
         return targets
 
     def step(self) -> None:
@@ -148,10 +135,5 @@ class Hummingbird:
 
     def joint_limit_margin(self) -> float:
         """Smallest distance of a wing joint (stroke, pitch) from its range limits, rad (negative: beyond)."""
-        if not hasattr(self, "_limit_adr"):
-            m = self.model
-            js = [m.joint(f"{kind}_{side}") for side in SIDES for kind in ("stroke", "pitch")]
-            self._limit_adr = np.array([int(j.qposadr[0]) for j in js])
-            self._limit_rng = np.array([m.jnt_range[j.id] for j in js])
         q = self.data.qpos[self._limit_adr]
         return float(min(np.min(q - self._limit_rng[:, 0]), np.min(self._limit_rng[:, 1] - q)))
