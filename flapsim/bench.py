@@ -1,101 +1,185 @@
-"""``flapsim bench``: what the aerodynamics cost, measured side by side in one run.
+"""``flapsim bench``: what the aerodynamics cost next to MuJoCo's own step, measured side by side.
 
-Every figure is the median over ``--repeats`` interleaved repetitions, so that
-the machine's load affects the compared runs alike.  Printed:
+On the hummingbird model at its default timestep (0.1 ms) and strip count (16
+per wing), with the same wingbeat pattern and servo drive in every case:
 
-* the Robofly servo loop without aerodynamics and the Robofly run with flapsim,
-  per step, and their ratio;
-* the core alone (``WingAero.step``) per step for 10, 20 and 40 strips;
-* the 4-cycle Robofly run's wall time against its simulated time;
-* the same run with a Rerun recording of every step, and the recording's
-  share of the simulation's wall time (the goal: under 25 %).
+* **A** ``bare``: MuJoCo stepping the vehicle, no aerodynamics;
+* **B** ``aero``: the same with flapsim's full indicial-Polhamus model, every
+  component on (the compiled backend);
+* **C** ``fluid``: the same with MuJoCo's built-in ellipsoid fluid model on
+  the wings instead (and its inertia-box model on the torso);
+* ``aero_reference``: B with the numpy reference backend (what the compiled
+  path saves).
+
+Every case is warmed up first (past ``warm_strokes`` strokes, so that the
+secondary wake holds all its remembered filaments), then the cases run
+interleaved (A B C A B C ...) ``repeats`` times and the medians are printed,
+so that the load of this shared machine affects them alike.  Also measured: how
+B grows with strips per wing (4, 8, 16, 32) and with remembered wake strokes,
+two independent B runs in two processes against one alone, the 4-cycle Robofly
+case, and the share of a Rerun recording in a Robofly run.
 """
 
 from __future__ import annotations
 
+import json
+import multiprocessing as mp
 import statistics
+import tempfile
 import time
-
-import mujoco
+from pathlib import Path
 
 __all__ = ["main", "measure"]
 
+STRIPS = (4, 8, 16, 32)
+REMEMBERED = (1, 2, 5, 10, 20)
 
-def _bare(model, steps):
-    """The Robofly servo loop without aerodynamics: pattern, controls, mj_step."""
-    from . import robofly
 
-    d = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, d, 0)
-    pat, drive = robofly.pattern(), robofly.servos(model)
+def _vehicle(aerodynamics="flapsim", *, strips=None, remembered=None, backend="compiled"):
+    from .aero import AeroConfig
+    from .hover.vehicle import Hummingbird
+
+    cfg = None if remembered is None else AeroConfig(remembered_strokes=remembered)
+    return Hummingbird(aerodynamics=aerodynamics, strips=strips, config=cfg, backend=backend)
+
+
+def _steps_per_stroke(v) -> int:
+    from .hover.wingbeat import WingbeatCommand
+
+    return int(round(0.5 / WingbeatCommand().frequency / v.model.opt.timestep))
+
+
+def _time_case(v, steps: int, warm: int) -> float:
+    """Seconds per step of ``v.step()`` (drive + MuJoCo + aerodynamics) after ``warm`` untimed steps."""
+    from .hover.wingbeat import WingbeatCommand
+
+    v.reset(WingbeatCommand(), position=(0.0, 0.0, 1.0))  # high enough not to reach the floor
+    for _ in range(warm):
+        v.step()
     t0 = time.perf_counter()
     for _ in range(steps):
-        drive.apply(d, pat(d.time))
-        mujoco.mj_step(model, d)
+        v.step()
     return (time.perf_counter() - t0) / steps
 
 
-def _core(n_strips, steps):
-    import math
-
-    from . import Planform, StripKinematics, Wing, WingAero
-
-    wing = Wing.from_planform(Planform.drosophila(R=0.25), n_strips, r_inactive=0.06)
-    aero = WingAero(wing, rho=880.0)
-    st = aero.initial_state()
-    f, dt = 0.168, 0.006
-    w = 2 * math.pi * f
-    kins = [StripKinematics.from_angles(
-        wing, theta=-1.4 * math.sin(w * i * dt), theta_dot=-1.4 * w * math.cos(w * i * dt),
-        theta_ddot=1.4 * w * w * math.sin(w * i * dt), beta=math.pi / 2 - 0.8 * math.cos(w * i * dt),
-        beta_dot=0.8 * w * math.sin(w * i * dt), beta_ddot=0.8 * w * w * math.cos(w * i * dt)) for i in range(steps)]
-    t0 = time.perf_counter()
-    for k in kins:
-        aero.step(st, k, dt)
-    return (time.perf_counter() - t0) / steps
+def _worker(steps, warm, barrier, queue):
+    v = _vehicle()
+    _time_case(v, 50, 10)  # compile / load the kernels before the others wait
+    barrier.wait()
+    queue.put(_time_case(v, steps, warm))
 
 
-def measure(repeats: int = 5, steps: int = 2000) -> dict:
+def _parallel(steps: int, warm: int, n: int) -> float:
+    """Median seconds per step of B in ``n`` processes running at once (spawned, so nothing is shared)."""
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(n), ctx.Queue()
+    procs = [ctx.Process(target=_worker, args=(steps, warm, barrier, queue)) for _ in range(n)]
+    for p in procs:
+        p.start()
+    out = [queue.get(timeout=600) for _ in procs]
+    for p in procs:
+        p.join()
+    return statistics.median(out)
+
+
+def measure(repeats: int = 5, steps: int = 3000, *, quick: bool = False, progress=None) -> dict:
+    """Run the benchmark; return medians (seconds) and derived figures.  ``quick``: tiny runs, checks it works."""
     from . import robofly
-    from .paths import model_path
 
-    xml = model_path(robofly.ROBOFLY).read_text()
-    model = mujoco.MjModel.from_xml_string(xml)
-    import tempfile
-    from pathlib import Path
-
-    samples: dict[str, list[float]] = {k: [] for k in ("bare", "flapsim", "core10", "core20", "core40", "robofly",
-                                                        "recorded", "share")}
+    if quick:
+        repeats, steps = 1, 60
+    say = progress or (lambda msg: None)
+    cases = {"bare": _vehicle("none"), "aero": _vehicle(), "fluid": _vehicle("mujoco-fluid"),
+             "aero_reference": _vehicle(backend="reference")}
+    cases.update({f"strips{n}": _vehicle(strips=n) for n in STRIPS if n != 16})
+    cases.update({f"remembered{k}": _vehicle(remembered=k) for k in REMEMBERED if k != 10})
+    per_stroke = _steps_per_stroke(cases["bare"])
+    warm_strokes = 2 if quick else 12
+    warm = warm_strokes * per_stroke
+    warm_for = {name: (max(REMEMBERED) + 2) * per_stroke if name == "remembered20" and not quick else warm
+                for name in cases}
+    ref_steps = max(20, steps // 6)  # the reference is ~10x slower: fewer steps, the same median statistics
+    say("warming up (compiling the kernels)")
+    for v in cases.values():
+        _time_case(v, 10, 10)
+    samples: dict[str, list[float]] = {k: [] for k in cases}
+    samples.update({"robofly": [], "recorded": [], "share": []})
     tmp = Path(tempfile.mkdtemp(prefix="flapsim-bench-"))
-    for _ in range(repeats):  # interleaved: each repetition measures everything once
-        samples["bare"].append(_bare(model, steps))
-        for n in (10, 20, 40):
-            samples[f"core{n}"].append(_core(n, steps))
-        r = robofly.run()
+    cycles = 0.25 if quick else 4.0
+    for rep in range(repeats):  # interleaved: each repetition measures everything once
+        say(f"repetition {rep + 1}/{repeats}")
+        for name, v in cases.items():
+            samples[name].append(_time_case(v, ref_steps if name == "aero_reference" else steps, warm_for[name]))
+        r = robofly.run(cycles=cycles)
         samples["robofly"].append(r.wall_s)
-        samples["flapsim"].append(r.wall_s / r.steps)
-        rec = robofly.run(rrd=tmp / "bench.rrd")
+        rec = robofly.run(cycles=cycles, rrd=tmp / "bench.rrd")
         samples["recorded"].append(rec.wall_s)
         samples["share"].append(rec.recorder_s / (rec.wall_s - rec.recorder_s))
     med = {k: statistics.median(v) for k, v in samples.items()}
-    med["sim_s"] = 4 / robofly.FREQUENCY_HZ
-    med["repeats"] = repeats
-    return med
+    say("two processes at once")
+    par_steps = steps if not quick else 30
+    one = _parallel(par_steps, warm, 1)
+    two = _parallel(par_steps, warm, 2)
+    h = cases["bare"].model.opt.timestep
+    us = 1e6
+    by_strips = {n: med["aero" if n == 16 else f"strips{n}"] * us for n in STRIPS}
+    by_remembered = {k: med["aero" if k == 10 else f"remembered{k}"] * us for k in REMEMBERED}
+    return {
+        "model": "hummingbird (actuated)",
+        "timestep_s": h,
+        "strips_per_wing": 16,
+        "remembered_strokes": 10,
+        "repeats": repeats,
+        "steps_per_case": steps,
+        "quick": quick,
+        "bare_us_per_step": med["bare"] * us,
+        "aero_us_per_step": med["aero"] * us,
+        "fluid_us_per_step": med["fluid"] * us,
+        "aero_reference_us_per_step": med["aero_reference"] * us,
+        "ratio": med["aero"] / med["bare"],
+        "fluid_ratio": med["fluid"] / med["bare"],
+        "reference_ratio": med["aero_reference"] / med["bare"],
+        "realtime_factor": h / med["aero"],
+        "aero_us_per_step_by_strips": by_strips,
+        "aero_us_per_step_by_remembered_strokes": by_remembered,
+        "parallel": {"processes": 2, "one_us_per_step": one * us, "two_us_per_step": two * us,
+                     "slowdown": two / one},
+        "robofly": {"cycles": cycles, "wall_s": med["robofly"], "sim_s": cycles / robofly.FREQUENCY_HZ,
+                    "realtime_factor": cycles / robofly.FREQUENCY_HZ / med["robofly"],
+                    "recorded_wall_s": med["recorded"], "recording_share": med["share"]},
+    }
+
+
+def report(r: dict) -> str:
+    lines = [
+        f"flapsim bench: {r['model']}, timestep {r['timestep_s'] * 1e3:g} ms, {r['strips_per_wing']} strips per wing, "
+        f"{r['remembered_strokes']} remembered strokes",
+        f"medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps"
+        + (" (QUICK MODE: checks that it runs, the figures mean nothing)" if r["quick"] else ""),
+        f"  A  bare MuJoCo (drive + mj_step):          {r['bare_us_per_step']:8.1f} us/step",
+        f"  B  + flapsim, full model (compiled):       {r['aero_us_per_step']:8.1f} us/step   B/A {r['ratio']:.2f}"
+        f"   real time x{r['realtime_factor']:.2f}",
+        f"  C  + MuJoCo ellipsoid fluid model:         {r['fluid_us_per_step']:8.1f} us/step   C/A {r['fluid_ratio']:.2f}",
+        f"     + flapsim, numpy reference backend:     {r['aero_reference_us_per_step']:8.1f} us/step   "
+        f"ratio {r['reference_ratio']:.1f}",
+        "  B by strips per wing: " + ", ".join(f"{n}: {v:.1f}" for n, v in r["aero_us_per_step_by_strips"].items())
+        + " us/step",
+        "  B by remembered strokes: " + ", ".join(
+            f"{k}: {v:.1f}" for k, v in r["aero_us_per_step_by_remembered_strokes"].items()) + " us/step",
+        f"  two B runs in two processes at once: {r['parallel']['two_us_per_step']:.1f} us/step each, one alone "
+        f"{r['parallel']['one_us_per_step']:.1f} (x{r['parallel']['slowdown']:.2f})",
+        f"  Robofly {r['robofly']['cycles']:g}-cycle run: {r['robofly']['wall_s']:.2f} s wall for "
+        f"{r['robofly']['sim_s']:.1f} s simulated (x{r['robofly']['realtime_factor']:.0f} real time); with a Rerun "
+        f"recording of every step {r['robofly']['recorded_wall_s']:.2f} s, logging "
+        f"{100 * r['robofly']['recording_share']:.0f} % of the simulation's wall time",
+    ]
+    return "\n".join(lines)
 
 
 def main(args) -> int:
-    med = measure(repeats=max(1, int(args.repeats)))
-    us = 1e6
-    print(f"medians of {med['repeats']} interleaved repetitions")
-    print(f"Robofly servo loop, no aero:   {med['bare'] * us:8.1f} us/step")
-    print(f"Robofly with flapsim (20 str): {med['flapsim'] * us:8.1f} us/step   ratio {med['flapsim'] / med['bare']:.1f}x "
-          "(includes recording every component's lift and drag)")
-    for n in (10, 20, 40):
-        print(f"core WingAero.step, {n:2d} strips: {med[f'core{n}'] * us:8.1f} us/step   "
-              f"ratio {med[f'core{n}'] / med['core20']:.2f}x 20 strips")
-    print(f"Robofly 4-cycle run: {med['robofly']:.2f} s wall for {med['sim_s']:.1f} s simulated "
-          f"({med['sim_s'] / med['robofly']:.0f}x real time)")
-    print(f"  with a Rerun recording of every step: {med['recorded']:.2f} s "
-          f"(ratio {med['recorded'] / med['robofly']:.2f}x); logging {100 * med['share']:.0f} % of the "
-          "simulation's wall time (goal < 25 %)")
+    import sys
+
+    r = measure(repeats=max(1, int(args.repeats)), steps=max(10, int(args.steps)), quick=args.quick,
+                progress=lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True))
+    print(json.dumps(r, indent=2) if args.json else report(r))
     return 0

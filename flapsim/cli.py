@@ -232,8 +232,11 @@ def main(argv=None) -> int:
     h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
     h.set_defaults(func=cmd_hover)
-    b = sub.add_parser("bench", help="time the aerodynamics per step, side by side")
-    b.add_argument("--repeats", type=int, default=5)
+    b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side")
+    b.add_argument("--repeats", type=int, default=5, help="interleaved repetitions, medians reported (default 5)")
+    b.add_argument("--steps", type=int, default=3000, help="timed steps per case and repetition (default 3000)")
+    b.add_argument("--quick", action="store_true", help="tiny runs that only check the benchmark works (CI)")
+    b.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
     if getattr(args, "cycles", 1.0) <= 0 or not math.isfinite(getattr(args, "cycles", 1.0)):

@@ -217,7 +217,8 @@ def test_added_mass_integrates_to_zero_over_a_closed_cycle():
 
 def test_kussner_component_follows_the_gust_through_the_kussner_function(monkeypatch):
     """Replace the filament velocity by a sharp-edged gust entered at a known step."""
-    aero = WingAero(WING, rho=1.2, config=AeroConfig(components=Components.only("quasi_steady", "kussner")))
+    aero = WingAero(WING, rho=1.2, config=AeroConfig(components=Components.only("quasi_steady", "kussner")),
+                    backend="reference")  # the monkeypatched velocity lives in the numpy path
     st = aero.initial_state()
     U, w, dt = 3.0, 0.2, 0.002
     on = {"flag": False}

@@ -19,7 +19,6 @@ paper Section 6.8, like the paper's ``usepolhamus``).
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import enum
 import math
@@ -41,6 +40,7 @@ __all__ = [
     "WakeState",
     "WingAero",
     "COMPONENT_NAMES",
+    "BACKENDS",
 ]
 
 #: Names of the load components, in the paper's build-up order (Section 9).
@@ -88,6 +88,24 @@ class WagnerDirection(enum.Enum):
 
     NORMAL = "normal"
     VERTICAL = "vertical"
+
+
+BACKENDS = ("auto", "compiled", "reference")
+
+
+def resolve_backend(backend: str) -> str:
+    """``"compiled"`` or ``"reference"`` for a requested backend (``"auto"``: compiled when numba imports)."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "reference":
+        return backend
+    try:
+        from . import compiled  # noqa: F401  (numba)
+    except ImportError as exc:
+        if backend == "compiled":
+            raise ImportError(f"backend='compiled' needs numba: {exc}") from exc
+        return "reference"
+    return "compiled"
 
 
 def _coeffs(value, table, label) -> IndicialCoefficients:
@@ -355,14 +373,14 @@ class WingLoads:
         True if a stroke reversal happened at this step.
     """
 
-    def __init__(self, array, mask, *, beta, b, a, time, downwash, w_N, s, stroke, reversal):
+    def __init__(self, array, mask, *, beta, b, a, time, downwash, w_N, s, stroke, reversal, total=None):
         self.array = array
         self._mask = mask
         self.enabled = tuple(n for n, on in zip(COMPONENT_NAMES, mask) if on)
         self.beta, self.b, self.a = beta, b, a
         self.time, self.downwash, self.w_N, self.s = time, downwash, w_N, s
         self.stroke, self.reversal = stroke, reversal
-        self._total = array[mask].sum(axis=0)
+        self._total = array[mask].sum(axis=0) if total is None else total
 
     @property
     def components(self) -> dict:
@@ -398,6 +416,19 @@ class WingLoads:
         return float(np.sum(self._select(name, names)[2]))
 
 
+#: Scalars of a WakeState, in the order of its ``sc`` array (shared with flapsim.aero.compiled).
+_SCALARS = ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
+            "lift_impulse", "theta_min", "theta_max", "hist_n")
+_HIST_N = _SCALARS.index("hist_n")
+_INT_SCALARS = {"steps", "direction", "strokes"}
+
+
+def _scalar(i: int, name: str):
+    if name in _INT_SCALARS:
+        return property(lambda self: int(self.sc[i]), lambda self, v: self.sc.__setitem__(i, v))
+    return property(lambda self: float(self.sc[i]), lambda self, v: self.sc.__setitem__(i, v))
+
+
 class WakeState:
     """The memory of one wing's aerodynamics: everything that carries from step to step.
 
@@ -413,6 +444,10 @@ class WakeState:
         self.s = np.zeros(n)
         self.speed_prev = np.zeros(n)
         self.gamma_prev = np.zeros(n)
+        self.sc = np.zeros(len(_SCALARS))  # the scalars below, in one array shared with the compiled step
+        # (lift impulse N s, duration s, min and max stroke angle rad) of the last two finished strokes,
+        # oldest first; the first 2 - len(history) rows are unused
+        self.hist = np.zeros((2, 4))
         self.reset()
 
     def reset(self) -> None:
@@ -423,28 +458,42 @@ class WakeState:
         self.s[:] = 0.0
         self.speed_prev[:] = 0.0
         self.gamma_prev[:] = 0.0
-        self.steps = 0
-        self.time = 0.0
-        self.direction = 0
-        self.x_ref_prev = 0.0
-        self.t_reversal = 0.0
-        self.strokes = 0
-        self.downwash = 0.0
-        # (lift impulse N s, duration s, min and max stroke angle rad) of the last finished strokes
-        self.history = collections.deque(maxlen=2)
-        self.lift_impulse = 0.0
+        self.sc[:] = 0.0  # in place: the compiled step may hold these arrays
         self.theta_min = math.inf
         self.theta_max = -math.inf
+        self.hist[:] = 0.0
+
+    @property
+    def history(self) -> list[tuple[float, float, float, float]]:
+        """(lift impulse N s, duration s, min and max stroke angle rad) of the last finished strokes (<= 2)."""
+        n = int(self.sc[_HIST_N])
+        return [tuple(float(v) for v in row) for row in self.hist[2 - n:]]
+
+    def _push_history(self, row) -> None:
+        self.hist[0] = self.hist[1]
+        self.hist[1] = row
+        self.sc[_HIST_N] = min(self.sc[_HIST_N] + 1, 2)
+
+    steps = _scalar(0, "steps")  # accepted steps since the reset
+    time = _scalar(1, "time")  # s
+    direction = _scalar(2, "direction")  # sign of the reference TE's motion along the stroke
+    x_ref_prev = _scalar(3, "x_ref_prev")  # m
+    t_reversal = _scalar(4, "t_reversal")  # time of the last reversal, s
+    strokes = _scalar(5, "strokes")  # reversals so far
+    downwash = _scalar(6, "downwash")  # u_i, m/s
+    lift_impulse = _scalar(7, "lift_impulse")  # of the current stroke, N s
+    theta_min = _scalar(8, "theta_min")  # of the current stroke, rad
+    theta_max = _scalar(9, "theta_max")
 
     def copy(self) -> "WakeState":
         new = WakeState.__new__(WakeState)
         for k, v in self.__dict__.items():
+            if k == "_kernel_args":  # bound to this state's arrays
+                continue
             if isinstance(v, np.ndarray):
                 v = v.copy()
             elif isinstance(v, (IndicialState, SecondaryWake)):
                 v = v.copy()
-            elif isinstance(v, collections.deque):
-                v = collections.deque(v, maxlen=v.maxlen)
             new.__dict__[k] = v
         return new
 
@@ -452,6 +501,8 @@ class WakeState:
         if not isinstance(other, WakeState):
             return NotImplemented
         for k, v in self.__dict__.items():
+            if k == "_kernel_args":
+                continue
             w = other.__dict__.get(k)
             if isinstance(v, np.ndarray):
                 if not np.array_equal(v, w):
@@ -479,9 +530,14 @@ class WingAero:
         Fluid density, kg/m^3 (>= 0; 0 gives zero force).
     config : AeroConfig
         Model options.
+    backend : {"auto", "compiled", "reference"}
+        ``"reference"``: the numpy code of this module, the definition of the
+        model.  ``"compiled"``: the same step as one numba kernel
+        (:mod:`flapsim.aero.compiled`), ~50x faster, equal to round-off.
+        ``"auto"`` (default): compiled if numba can be imported.
     """
 
-    def __init__(self, wing: Wing, *, rho: float, config: AeroConfig | None = None):
+    def __init__(self, wing: Wing, *, rho: float, config: AeroConfig | None = None, backend: str = "auto"):
         if not isinstance(wing, Wing):
             raise TypeError(f"wing must be a flapsim.Wing, got {type(wing).__name__}")
         rho = float(rho)
@@ -502,6 +558,13 @@ class WingAero:
         self._zeros.setflags(write=False)
         self._mask = np.array([getattr(self.config.components, n) for n in COMPONENT_NAMES])
         self._out = np.zeros((len(COMPONENT_NAMES), 3, wing.n_strips))  # scratch, per unit span
+        self.backend = resolve_backend(backend)
+        if self.backend == "compiled":
+            from . import compiled
+
+            self._kernel = compiled.aero_step
+            self._cfg = compiled.pack_config(self)
+            self._geo = compiled.pack_geometry(self)
 
     def initial_state(self) -> WakeState:
         return WakeState(self.wing.n_strips, self.config)
@@ -539,6 +602,38 @@ class WingAero:
         dt = float(dt)
         if not (math.isfinite(dt) and dt >= 0.0):
             raise ValueError(f"time step dt must be a finite number >= 0 s, got {dt!r}")
+        if self.backend == "compiled":
+            return self._step_compiled(state, kin, dt)
+        return self._step_reference(state, kin, dt)
+
+    def kernel_arguments(self, state: WakeState) -> tuple:
+        """The compiled kernel's leading arguments for ``state`` (see :func:`flapsim.aero.compiled.aero_step`).
+
+        The arrays of a state never change identity (reset works in place), so the tuple is made once.
+        """
+        cached = state.__dict__.get("_kernel_args")
+        if cached is not None and cached[0] is self:
+            return cached[1]
+        wk = state.wake
+        args = (self._cfg, self._geo, state.wagner._A, state.wagner._b, state.kussner._A, state.kussner._b,
+                state.sc, state.hist, state.wagner.x, state.wagner.u_prev, state.kussner.x, state.kussner.u_prev,
+                state.s, state.speed_prev, state.gamma_prev, wk.gamma, wk.x, wk.z, wk.meta, wk._bx, wk._bg, wk._bz)
+        state.__dict__["_kernel_args"] = (self, args)
+        return args
+
+    def _step_compiled(self, state: WakeState, kin: StripKinematics, dt: float) -> WingLoads:
+        n = self.wing.n_strips
+        out = np.empty((len(COMPONENT_NAMES), 3, n))
+        total = np.empty((3, n))
+        w_N = np.empty(n)
+        reversal = self._kernel(*self.kernel_arguments(state), kin.u_P, kin.u_N, kin.beta_dot, kin.u_N_dot,
+                                kin.beta_ddot, kin.beta, kin.theta, kin.psi, dt, out, total, w_N)
+        return WingLoads(out, self._mask, beta=kin.beta, b=self._b, a=self._a, time=state.time,
+                         downwash=state.downwash, w_N=w_N, s=state.s.copy(), stroke=state.strokes,
+                         reversal=bool(reversal), total=total)
+
+    def _step_reference(self, state: WakeState, kin: StripKinematics, dt: float) -> WingLoads:
+        n = self.wing.n_strips
         cfg, rho = self.config, self.rho
         b, a, r = self._b, self._a, self.wing.r
         u_P, u_N, bd, beta = kin.u_P, kin.u_N, kin.beta_dot, kin.beta
@@ -633,7 +728,7 @@ class WingAero:
         """Stroke reversal: update u_i, drop the filaments, restart the indicial states."""
         cfg = self.config
         duration = time - state.t_reversal
-        state.history.append((state.lift_impulse, duration, state.theta_min, state.theta_max))
+        state._push_history((state.lift_impulse, duration, state.theta_min, state.theta_max))
         if cfg.downwash is not None:
             state.downwash = float(cfg.downwash)
         else:

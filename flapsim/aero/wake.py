@@ -94,14 +94,20 @@ class SecondaryWake:
         self.gamma = np.zeros((int(n_strokes), self.n_bins, self.n))
         self.x = np.zeros_like(self.gamma)
         self.z = np.zeros((int(n_strokes), 1, self.n))
-        self.count = 0
-        self.head = 0
+        # counters in one array, shared with the compiled step (flapsim.aero.compiled):
+        # filaments held, next ring slot, buffered shedding events, summed shedding weight
+        self.meta = np.zeros(4)
         cap = max(int(capacity), 2 * self.n_bins)
         self._bx = np.zeros((cap, self.n))
         self._bg = np.zeros((cap, self.n))
         self._bz = np.zeros(self.n)
-        self._bw = 0.0
-        self._len = 0
+
+    count = property(lambda self: int(self.meta[0]), lambda self, v: self.meta.__setitem__(0, v),
+                     doc="Filaments held (finished strokes remembered).")
+    head = property(lambda self: int(self.meta[1]), lambda self, v: self.meta.__setitem__(1, v),
+                    doc="Ring slot the next filament goes to.")
+    _len = property(lambda self: int(self.meta[2]), lambda self, v: self.meta.__setitem__(2, v))
+    _bw = property(lambda self: float(self.meta[3]), lambda self, v: self.meta.__setitem__(3, v))
 
     # -- state management ---------------------------------------------------
     def copy(self) -> "SecondaryWake":
@@ -125,9 +131,8 @@ class SecondaryWake:
         self.gamma[:] = 0.0
         self.x[:] = 0.0
         self.z[:] = 0.0
-        self.count = self.head = self._len = 0
+        self.meta[:] = 0.0
         self._bz[:] = 0.0
-        self._bw = 0.0
 
     @property
     def nbytes(self) -> int:

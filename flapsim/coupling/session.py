@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import dataclasses
 import math
 import sys
 import warnings
@@ -40,6 +39,7 @@ import mujoco
 import numpy as np
 
 from ..aero import COMPONENT_NAMES, AeroConfig, StripKinematics, WingAero, WingLoads
+from ..aero.model import resolve_backend
 from .declaration import WingDeclaration, parse_declarations
 
 __all__ = ["Aerodynamics", "DmControlHook", "NonFiniteForceError", "WingState", "MIN_STEPS_PER_WINGBEAT"]
@@ -49,17 +49,22 @@ __all__ = ["Aerodynamics", "DmControlHook", "NonFiniteForceError", "WingState", 
 MIN_STEPS_PER_WINGBEAT = 200
 
 
+fastpath = None  # flapsim.coupling.fastpath, imported with the first compiled session (numba)
+
+
 class NonFiniteForceError(FloatingPointError):
     """A wing's force or wake state became NaN or infinite."""
 
 
-@dataclasses.dataclass
 class WingState:
     """What the coupling knows about one wing after the last accepted step (for logging).
+
+    Every attribute is a fresh copy (the coupling reuses its buffers from step to step).
 
     Attributes
     ----------
     loads : WingLoads or None
+        Every component's strip loads (built when first asked for).
     force, torque : ndarray, shape (3,)
         The wrench written to ``xfrc_applied`` (world frame, N and N m about the body's COM).
     strip_points : ndarray, shape (n, 3)
@@ -69,53 +74,78 @@ class WingState:
         the +theta direction at the wing.
     theta, psi, beta : float
         Stroke, deviation and pitch angles, rad (paper Fig. 35).
+    reversal : bool
+        A stroke reversal happened at the last step.
     """
 
-    loads: WingLoads | None = None
-    force: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    torque: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    strip_points: np.ndarray | None = None
-    normal: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    chord: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    span: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    up: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    stroke_dir: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    theta: float = 0.0
-    psi: float = 0.0
-    beta: float = 0.0
+    def __init__(self, n: int = 0):
+        self._wrench = np.zeros(6)
+        self._P = np.zeros((n, 3))
+        self._vec = np.zeros((5, 3))  # normal, chord, span, up, stroke direction
+        self._ang = np.zeros(3)  # theta, psi, beta
+        self.reversal = False
+        self._loads: WingLoads | None = None
+        self._make_loads: Callable[[], WingLoads] | None = None
+        self._stepped = False
+        self._arrays = (None, None)  # (component loads (6, 3, n), total (3, n)) of the last step, not copied
+
+    @property
+    def loads(self) -> WingLoads | None:
+        if self._loads is None and self._make_loads is not None:
+            self._loads = self._make_loads()
+        return self._loads
+
+    force = property(lambda self: self._wrench[:3].copy())
+    torque = property(lambda self: self._wrench[3:].copy())
+    strip_points = property(lambda self: self._P.copy() if self._stepped else None)
+    normal = property(lambda self: self._vec[0].copy())
+    chord = property(lambda self: self._vec[1].copy())
+    span = property(lambda self: self._vec[2].copy())
+    up = property(lambda self: self._vec[3].copy())
+    stroke_dir = property(lambda self: self._vec[4].copy())
+    theta = property(lambda self: float(self._ang[0]))
+    psi = property(lambda self: float(self._ang[1]))
+    beta = property(lambda self: float(self._ang[2]))
 
     def strip_forces(self, names=None) -> np.ndarray:
         """World force on each strip, N, shape (n, 3): the total, or the sum of component ``names``."""
         tot = self.loads.total(names)
         F_N, F_P = tot.F_N, tot.F_P
-        return F_N[:, None] * self.normal[None, :] - F_P[:, None] * self.chord[None, :]
+        return F_N[:, None] * self._vec[0][None, :] - F_P[:, None] * self._vec[1][None, :]
 
     def component_forces(self) -> np.ndarray:
         """World force of every component (in COMPONENT_NAMES order) on the whole wing, N, shape (6, 3)."""
         arr = self.loads.array
-        return arr[:, 0].sum(axis=1)[:, None] * self.normal - arr[:, 1].sum(axis=1)[:, None] * self.chord
+        return arr[:, 0].sum(axis=1)[:, None] * self._vec[0] - arr[:, 1].sum(axis=1)[:, None] * self._vec[1]
 
 
 class _Wing:
     """One declared wing bound to its model: geometry resolved once, state carried."""
 
-    def __init__(self, decl: WingDeclaration, model: mujoco.MjModel, rho: float, config: AeroConfig):
+    def __init__(self, decl: WingDeclaration, model: mujoco.MjModel, rho: float, config: AeroConfig, backend: str):
         self.decl = decl
         self.name = decl.name
         self.body = decl.body_id
         self.root = int(model.body_rootid[decl.body_id])
-        self.aero = WingAero(decl.wing, rho=rho, config=config)
+        self.aero = WingAero(decl.wing, rho=rho, config=config, backend=backend)
         self.state = self.aero.initial_state()
         w = decl.wing
+        n = w.n_strips
         self.p_body = decl.origin[None, :] + w.r[:, None] * decl.span[None, :]  # strip hinge points, body frame
         self.e_c, self.e_s = decl.chord_axis, decl.span
         self.e_n = np.cross(decl.span, decl.chord_axis)  # "upper" normal: (e_c, e_n, e_s) right-handed
         self.E_body = np.column_stack([self.e_c, self.e_s, self.e_n])
         self.up_body = decl.up_body
-        self.u_N_prev = np.zeros(w.n_strips)
-        self.beta_dot_prev = np.zeros(w.n_strips)
+        self.u_N_prev = np.zeros(n)
+        self.beta_dot_prev = np.zeros(n)
         self.e_ref = None  # reference radial direction in the up-body frame (stroke angle 0)
-        self.out = WingState()
+        self.out = WingState(n)
+        # buffers of the compiled step: strip kinematics, loads
+        self.kin = np.zeros((6, n))  # u_P, u_N, beta_dot, u_N_dot, beta_ddot, beta
+        self.loads_buf = np.zeros((len(COMPONENT_NAMES), 3, n))
+        self.total_buf = np.zeros((3, n))
+        self.w_N_buf = np.zeros(n)
+        self.kernel_args = None
 
     def reset(self) -> None:
         self.state.reset()
@@ -156,19 +186,32 @@ class Aerodynamics:
         step, so that the coupling's loop gain stays below 1 whatever the
         added-mass ratio; the physics is unchanged to first order in the step.
         flapsim then owns those ``qfrc_applied`` entries.
+    backend : {"auto", "compiled", "reference"}
+        ``"compiled"``: each wing's step (kinematics, loads, wrench) is one
+        numba kernel (:mod:`flapsim.coupling.fastpath`); ``"reference"``: the
+        numpy code, the definition the compiled path is tested against.
+        ``"auto"`` (default): compiled when numba imports.
     """
 
     def __init__(self, model: mujoco.MjModel, *, config: AeroConfig | None = None,
                  wind: np.ndarray | Callable[[float], np.ndarray] | None = None,
-                 stabilise_added_mass: bool = True):
+                 stabilise_added_mass: bool = True, backend: str = "auto"):
         decls = parse_declarations(model)
         self.model = model
         self.rho = float(model.opt.density)
         self.config = AeroConfig() if config is None else config
         model.opt.density = 0.0
         model.opt.viscosity = 0.0
-        self.wings = [_Wing(d, model, self.rho, self.config) for d in decls]
+        self.wings = [_Wing(d, model, self.rho, self.config, backend) for d in decls]
+        for w in self.wings:
+            w.make_loads = (lambda w=w: self._loads_from_buffers(w))
+        self.backend = self.wings[0].aero.backend if self.wings else resolve_backend(backend)
+        self._views = None  # (MjData, its arrays) for the compiled step
+        if self.backend == "compiled":
+            global fastpath
+            from . import fastpath
         self._wind = wind
+        self._steady_wind = None
         self._wind_now = self._wind_at(0.0)
         self._rk4 = int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
         self._h = float(model.opt.timestep)
@@ -188,9 +231,18 @@ class Aerodynamics:
     # -- set-up --------------------------------------------------------------
     def _wind_at(self, t: float) -> np.ndarray:
         w = self._wind
-        if w is None:
-            return np.zeros(3)
-        v = np.asarray(w(t) if callable(w) else w, dtype=float)
+        if not callable(w):
+            if self._steady_wind is None:  # validated once
+                self._steady_wind = np.zeros(3) if w is None else self._checked_wind(w)
+            return self._steady_wind
+        return self._checked_wind(w(t))
+
+    @staticmethod
+    def _checked_wind(value) -> np.ndarray:
+        try:
+            v = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"wind must be three finite numbers (m/s, world frame), got {value!r}") from None
         if v.shape != (3,) or not np.all(np.isfinite(v)):
             raise ValueError(f"wind must be three finite numbers (m/s, world frame), got {v!r}")
         return v
@@ -319,22 +371,62 @@ class Aerodynamics:
     def _write(self, data) -> None:
         xf = data.xfrc_applied
         for w in self.wings:
-            xf[w.body, :3] = w.out.force
-            xf[w.body, 3:] = w.out.torque
+            xf[w.body] = w.out._wrench
         if self._stab_dofs.size:
             data.qfrc_applied[self._stab_dofs] = self._stab_torque
 
     def _advance(self, data, t: float, dt: float) -> None:
         self._wind_now = self._wind_at(t)
-        results = []
-        for w in self.wings:
-            results.append(self._wing_step(w, data, t, dt))
-        for w, (force, torque) in zip(self.wings, results):
-            w.out.force, w.out.torque = force, torque
+        if self.backend == "compiled":
+            views = self._views
+            if views is None or views[0] is not data:
+                views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos))
+            for w in self.wings:
+                self._wing_step_compiled(w, views[1], t, dt)
+        else:
+            results = [self._wing_step_reference(w, data, t, dt) for w in self.wings]
+            for w, wrench in zip(self.wings, results):
+                w.out._wrench[:] = wrench
         self.steps += 1
-        self._check_resolution(t)
+        if not self._warned_resolution and any(w.out.reversal for w in self.wings):
+            self._check_resolution(t)
 
-    def _wing_step(self, w: _Wing, data, t: float, dt: float):
+    def _wing_step_compiled(self, w: _Wing, arrays, t: float, dt: float) -> None:
+        o = w.out
+        if w.kernel_args is None:  # the arrays a wing's kernel works on never change identity
+            k = w.kin
+            w.kernel_args = (
+                (w.body, w.root, w.up_body),
+                (w.p_body, w.E_body, w.decl.up, w.e_ref, w.u_N_prev, w.beta_dot_prev,
+                 *w.aero.kernel_arguments(w.state), k[0], k[1], k[2], k[3], k[4], k[5],
+                 o._P, o._vec, o._ang, o._wrench, w.loads_buf, w.total_buf, w.w_N_buf))
+        ids, rest = w.kernel_args
+        status = fastpath.wing_step(*arrays, *ids, self._wind_now, dt, *rest)
+        if status & fastpath.BAD_KINEMATICS:
+            raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
+        o._stepped = True
+        o.reversal = bool(status & fastpath.REVERSAL)
+        o._loads, o._make_loads = None, w.make_loads
+        o._arrays = (w.loads_buf, w.total_buf)
+        if status & fastpath.BAD_LOADS:
+            o._wrench[:] = 0.0
+            self._raise_non_finite(w, w.loads_buf, t)
+
+    def _loads_from_buffers(self, w: _Wing) -> WingLoads:
+        st, o = w.state, w.out
+        return WingLoads(w.loads_buf.copy(), w.aero._mask, beta=w.kin[5].copy(), b=w.aero._b, a=w.aero._a,
+                         time=st.time, downwash=st.downwash, w_N=w.w_N_buf.copy(), s=st.s.copy(),
+                         stroke=st.strokes, reversal=o.reversal, total=w.total_buf.copy())
+
+    @staticmethod
+    def _raise_non_finite(w: _Wing, array, t: float):
+        bad = [n for i, n in enumerate(COMPONENT_NAMES) if not np.all(np.isfinite(array[i]))]
+        raise NonFiniteForceError(
+            f"wing '{w.name}': the {', '.join(bad) or 'total'} load became non-finite at t = {t:.6g} s; "
+            "no force was written"
+        )
+
+    def _wing_step_reference(self, w: _Wing, data, t: float, dt: float):
         xp, R = _frame(data, w.body)
         P = xp + w.p_body @ R.T  # strip hinge points, world
         E = R @ w.E_body  # columns: chord (LE->TE), span (root->tip), normal, world
@@ -378,19 +470,18 @@ class Aerodynamics:
             arm = P - data.xipos[w.body]
             # sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s (the hinge moment pitches up about -E_s)
             torque = _cross(F_N @ arm, E_n) - _cross(F_P @ arm, E_c) - float(M.sum()) * E_s
+        o = w.out
         if not (np.all(np.isfinite(force)) and np.all(np.isfinite(torque))):
-            bad = [n for i, n in enumerate(COMPONENT_NAMES) if not np.all(np.isfinite(loads.array[i]))]
-            raise NonFiniteForceError(
-                f"wing '{w.name}': the {', '.join(bad) or 'total'} load became non-finite at t = {t:.6g} s; "
-                "no force was written"
-            )
+            o._wrench[:] = 0.0
+            self._raise_non_finite(w, loads.array, t)
         w.u_N_prev[:] = u_N
         w.beta_dot_prev[:] = beta_dot
-        o = w.out
-        o.loads, o.strip_points = loads, P
-        o.normal, o.chord, o.span, o.up, o.stroke_dir = E_n, E_c, E_s, up, H
-        o.theta, o.psi, o.beta = theta, psi, beta
-        return force, torque
+        o._loads, o._make_loads, o._stepped, o.reversal = loads, None, True, loads.reversal
+        o._arrays = (loads.array, loads._total)
+        o._P[:] = P
+        o._vec[:] = (E_n, E_c, E_s, up, H)
+        o._ang[:] = (theta, psi, beta)
+        return np.concatenate([force, torque])
 
     def _check_resolution(self, t: float) -> None:
         if self._warned_resolution:

@@ -6,6 +6,7 @@ All model names live here (the vehicle's constants).
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import mujoco
 import numpy as np
@@ -59,21 +60,55 @@ class Hummingbird:
     config : AeroConfig, optional
     wind : array (3,) or callable of time, optional
         World-frame wind, m/s.
+    aerodynamics : {"flapsim", "mujoco-fluid", "none"}
+        flapsim's indicial-Polhamus model (default); MuJoCo's own ellipsoid
+        fluid model on the wings (the torso gets MuJoCo's inertia-box model);
+        or none (the wings move in vacuum).  The last two are for comparison:
+        ``aero`` is then None.
+    strips : int, optional
+        Strips per wing instead of the model file's 16.
+    backend : {"auto", "compiled", "reference"}
+        See :class:`flapsim.coupling.Aerodynamics`.
     """
 
-    def __init__(self, variant: str = "actuated", *, config: AeroConfig | None = None, wind=None):
+    AERODYNAMICS = ("flapsim", "mujoco-fluid", "none")
+
+    def __init__(self, variant: str = "actuated", *, config: AeroConfig | None = None, wind=None,
+                 aerodynamics: str = "flapsim", strips: int | None = None, backend: str = "auto"):
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+        if aerodynamics not in self.AERODYNAMICS:
+            raise ValueError(f"aerodynamics must be one of {', '.join(self.AERODYNAMICS)}, got {aerodynamics!r}")
+        if strips is not None and (isinstance(strips, bool) or not isinstance(strips, int) or strips < 1):
+            raise ValueError(f"strips must be an integer >= 1, got {strips!r}")
         self.variant = variant
         self.model_file = model_path(VARIANTS[variant])
-        self.model = mujoco.MjModel.from_xml_path(str(self.model_file))
+        spec = mujoco.MjSpec.from_file(str(self.model_file))
+        if strips is not None:
+            for t in spec.texts:
+                if t.name.startswith("flapsim.wing.") and "strips=" in t.data:
+                    t.data = re.sub(r"strips=\d+", f"strips={strips}", t.data)
+        self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
         # before the aerodynamics add their stabiliser's armature (see JointServos)
         self.servos = JointServos(m, {f"{joint}_{side}": (side, key) for side in SIDES
                                       for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch"))},
                                   keyframe=m.key(KEYFRAME).id)
-        self.aero = Aerodynamics(m, config=config, wind=wind)
+        self.aerodynamics = aerodynamics
+        if aerodynamics == "flapsim":
+            self.aero = Aerodynamics(m, config=config, wind=wind, backend=backend)
+        else:
+            self.aero = None
+            if aerodynamics == "none":
+                m.opt.density = m.opt.viscosity = 0.0
+            else:
+                if callable(wind):
+                    raise ValueError("aerodynamics='mujoco-fluid' takes a steady wind (3 numbers, m/s), not a function")
+                if wind is not None:
+                    m.opt.wind = np.asarray(wind, dtype=float)  # MuJoCo's wind is uniform and steady
+                for side in SIDES:
+                    m.geom_fluid[m.geom(f"wing_{side}").id, 0] = 1.0  # fluidshape="ellipsoid", default coefficients
         self.torso = m.body(TORSO).id
         self.mass = float(m.body_subtreemass[self.torso])
         self.weight = self.mass * float(np.linalg.norm(m.opt.gravity))
@@ -102,7 +137,8 @@ class Hummingbird:
         for side in SIDES:  # passive pitch starts at the pattern's angle too
             adr = int(m.joint(f"pitch_{side}").qposadr[0])
             d.qpos[adr] = targets[side]["beta"][0]
-        self.aero.reset()
+        if self.aero is not None:
+            self.aero.reset()
         mujoco.mj_forward(m, d)
 
     def drive(self) -> dict:
@@ -113,7 +149,10 @@ class Hummingbird:
 
     def step(self) -> None:
         self.drive()
-        self.aero.step(self.data)
+        if self.aero is not None:
+            self.aero.step(self.data)
+        else:
+            mujoco.mj_step(self.model, self.data)
 
     def measure(self) -> Measurement:
         d, s = self.data, self._sensor

@@ -288,7 +288,7 @@ class RerunRecorder:
         t0 = time.perf_counter()
         try:
             self._count += 1
-            reversal = any(w.out.loads.reversal for w in aero.wings)
+            reversal = any(w.out.reversal for w in aero.wings)
             if reversal:
                 self._reversal(data)
             if reversal or (self._count - 1) % self.every == 0:
@@ -306,16 +306,18 @@ class RerunRecorder:
         self._pose[i, :, :3] = data.xpos[b]
         self._pose[i, :, 3:] = data.xquat[b][:, [1, 2, 3, 0]]
         for w, raw in zip(self.aero.wings, self._raw):
-            o = w.out
-            raw["arr"][i, :-1] = o.loads.array
-            raw["arr"][i, -1] = o.loads._total
+            o = w.out  # its buffers, read without the copies its public attributes make
+            arr, total = o._arrays
+            raw["arr"][i, :-1] = arr
+            raw["arr"][i, -1] = total
             fr = raw["frame"][i]
-            fr[0], fr[1], fr[2], fr[3], fr[4] = o.normal, o.chord, o.up, o.stroke_dir, o.force
+            v = o._vec  # normal, chord, span, up, stroke direction
+            fr[0], fr[1], fr[2], fr[3], fr[4] = v[0], v[1], v[3], v[4], o._wrench[:3]
             fr[5] = data.xpos[w.body] + data.xmat[w.body].reshape(3, 3) @ self._tip_local[w.name]
-            raw["pts"][i] = o.strip_points
+            raw["pts"][i] = o._P
             st = w.state
             raw["dir"][i] = st.direction or 1
-            raw["ang"][i] = (o.theta, o.psi, o.beta)
+            raw["ang"][i] = o._ang
             raw["wake"][i] = (st.downwash, st.s[w.aero._ref], st.strokes)
         for name, p in getattr(self, "_pending_points", {}).items():
             self._points.setdefault(name, []).append((self._t[i], p))

@@ -1,0 +1,392 @@
+"""The compiled step: :meth:`flapsim.WingAero.step` as one numba kernel.
+
+The reference implementation is the numpy code of :mod:`flapsim.aero.model`,
+:mod:`~flapsim.aero.strip`, :mod:`~flapsim.aero.indicial` and
+:mod:`~flapsim.aero.wake`; this module computes the same thing, strip by
+strip in one loop, on the same :class:`~flapsim.aero.model.WakeState` arrays
+(so that the two paths can be swapped at any step and compared).  Every
+formula here is the one of the reference function named beside it, with the
+same equation numbers and errata choices; ``tests/test_compiled.py`` checks
+that both give the same loads and states to round-off.
+
+Why: one wing step of the reference costs ~130 us of Python and numpy call
+overhead for ~3 us of arithmetic.  Only the arithmetic is left here.
+
+Nothing here imports MuJoCo.  The kernels are compiled on first use (a few
+seconds) and cached on disk beside this file (``__pycache__``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["pack_config", "pack_geometry", "aero_step", "CFG", "GEO"]
+
+PI = math.pi
+TWO_PI = 2.0 * math.pi
+
+#: Slots of the packed configuration array (see :func:`pack_config`).
+CFG = {name: i for i, name in enumerate((
+    "rho", "kutta_fraction", "polhamus_point", "wake_point", "suction_exact", "turn", "vertical",
+    "polhamus_on", "downwash_fixed", "r_in", "R", "ref",
+    "on_quasi_steady", "on_polhamus", "on_wagner", "on_kussner", "on_added_mass_dirichlet", "on_added_mass_kutta",
+))}
+#: Rows of the packed per-strip geometry (see :func:`pack_geometry`).
+GEO = {name: i for i, name in enumerate(("r", "b", "a", "phi", "te_arm", "le_arm", "delta", "dr"))}
+
+# WakeState.sc slots (flapsim.aero.model._SCALARS) and SecondaryWake.meta slots
+_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN = range(11)
+_COUNT, _HEAD, _LEN, _BW = range(4)
+
+
+def pack_config(aero) -> np.ndarray:
+    """The options of a :class:`~flapsim.WingAero` as the float array the kernel reads."""
+    from . import strip as S
+    from .model import COMPONENT_NAMES, WagnerDirection
+
+    cfg, wing = aero.config, aero.wing
+    c = np.zeros(len(CFG))
+    c[CFG["rho"]] = aero.rho
+    c[CFG["kutta_fraction"]] = cfg.kutta_fraction
+    c[CFG["polhamus_point"]] = cfg.polhamus_point
+    c[CFG["wake_point"]] = cfg.wake_point
+    c[CFG["suction_exact"]] = cfg.suction is S.Suction.EXACT
+    c[CFG["turn"]] = (S.TurnDirection.MIDCHORD, S.TurnDirection.LEADING_EDGE, S.TurnDirection.HINGE).index(
+        cfg.turn_direction)
+    c[CFG["vertical"]] = cfg.wagner_direction is WagnerDirection.VERTICAL
+    c[CFG["polhamus_on"]] = cfg.components.polhamus
+    c[CFG["downwash_fixed"]] = math.nan if cfg.downwash is None else float(cfg.downwash)
+    c[CFG["r_in"]] = wing.r_active if cfg.swept_area_excludes_root else 0.0
+    c[CFG["R"]] = wing.R
+    c[CFG["ref"]] = aero._ref
+    for i, name in enumerate(COMPONENT_NAMES):
+        c[CFG["on_" + name]] = getattr(cfg.components, name)
+    return c
+
+
+def pack_geometry(aero) -> np.ndarray:
+    """Per-strip constants of a :class:`~flapsim.WingAero`, shape (8, n): see :data:`GEO`."""
+    w = aero.wing
+    g = np.zeros((len(GEO), w.n_strips))
+    g[GEO["r"]] = w.r
+    g[GEO["b"]] = w.b
+    g[GEO["a"]] = w.a
+    g[GEO["phi"]] = w.phi
+    g[GEO["te_arm"]] = aero._te_arm
+    g[GEO["le_arm"]] = aero._le_arm
+    g[GEO["delta"]] = aero._delta
+    g[GEO["dr"]] = w.dr
+    return g
+
+
+_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+
+
+@_jit
+def _bin(bx, bg, L, m, n, g_out, x_out):
+    """SecondaryWake._bin: merge the first L events of every strip into m bins along X."""
+    for i in range(n):
+        lo = math.inf
+        hi = -math.inf
+        for e in range(L):
+            v = bx[e, i]
+            lo = min(lo, v)
+            hi = max(hi, v)
+        width = hi - lo if hi - lo > 0.0 else 1.0
+        for k in range(m):
+            g_out[k, i] = 0.0
+        wa = np.zeros(m)
+        wx = np.zeros(m)
+        for e in range(L):
+            k = int((bx[e, i] - lo) / width * m)
+            k = min(max(k, 0), m - 1)
+            g_out[k, i] += bg[e, i]
+            ag = abs(bg[e, i])
+            wa[k] += ag
+            wx[k] += ag * bx[e, i]
+        for k in range(m):
+            if wa[k] > 0.0:
+                x_out[k, i] = wx[k] / wa[k]
+            else:
+                x_out[k, i] = lo + (k + 0.5) * (hi - lo) / m
+
+
+@_jit
+def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, meta, bx, bg, bz, time):
+    """WingAero._finish_stroke and SecondaryWake.finish_stroke: u_i (eq. 118, errata A9), drop u_i T/2 (A8)."""
+    duration = time - sc[_TREV]
+    hist[0, :] = hist[1, :]
+    hist[1, 0] = sc[_IMPULSE]
+    hist[1, 1] = duration
+    hist[1, 2] = sc[_TMIN]
+    hist[1, 3] = sc[_TMAX]
+    sc[_HISTN] = min(sc[_HISTN] + 1.0, 2.0)
+    fixed = cfg[CFG_DOWNWASH]
+    if not math.isnan(fixed):
+        u_i = fixed
+    else:
+        nh = int(sc[_HISTN])
+        impulse = 0.0
+        span = 0.0
+        tmax = -math.inf
+        tmin = math.inf
+        for h in range(2 - nh, 2):
+            impulse += hist[h, 0]
+            span += hist[h, 1]
+            tmin = min(tmin, hist[h, 2])
+            tmax = max(tmax, hist[h, 3])
+        R, r_in, rho = cfg[CFG_R], cfg[CFG_RIN], cfg[CFG_RHO]
+        area = 0.5 * (tmax - tmin) * (R * R - r_in * r_in)
+        mean = impulse / span if span > 0 else 0.0
+        u_i = math.sqrt(mean / (2.0 * rho * area)) if (mean > 0.0 and rho > 0.0 and area > 0.0) else 0.0
+    sc[_DOWNWASH] = u_i
+    drop = u_i * duration
+    K = wg.shape[0]
+    n = s.shape[0]
+    if meta[_COUNT] > 0:
+        for k in range(K):
+            for i in range(n):
+                wzv[k, 0, i] -= drop
+    L = int(meta[_LEN])
+    if L:
+        slot = int(meta[_HEAD])
+        _bin(bx, bg, L, wg.shape[1], n, wg[slot], wxv[slot])
+        for i in range(n):
+            wzv[slot, 0, i] = bz[i] / meta[_BW] - drop
+        meta[_HEAD] = (slot + 1) % K
+        meta[_COUNT] = min(meta[_COUNT] + 1.0, float(K))
+    meta[_LEN] = 0.0
+    meta[_BW] = 0.0
+    for i in range(n):
+        bz[i] = 0.0
+        s[i] = 0.0
+        for j in range(wag_x.shape[1]):
+            wag_x[i, j] = 0.0
+        for j in range(kus_x.shape[1]):
+            kus_x[i, j] = 0.0
+    sc[_STROKES] += 1.0
+    sc[_TREV] = time
+    sc[_IMPULSE] = 0.0
+    sc[_TMIN] = math.inf
+    sc[_TMAX] = -math.inf
+
+
+CFG_RHO, CFG_KF, CFG_PP, CFG_WP = CFG["rho"], CFG["kutta_fraction"], CFG["polhamus_point"], CFG["wake_point"]
+CFG_EXACT, CFG_TURN, CFG_VERT, CFG_POL = CFG["suction_exact"], CFG["turn"], CFG["vertical"], CFG["polhamus_on"]
+CFG_DOWNWASH, CFG_RIN, CFG_R, CFG_REF = CFG["downwash_fixed"], CFG["r_in"], CFG["R"], CFG["ref"]
+CFG_ON = CFG["on_quasi_steady"]
+
+
+@_jit
+def _suction(u_N, bd, b, a, rho, exact):
+    """strip.leading_edge_suction: 2 pi rho b u_Nm^2 (EXACT) or 2 pi rho b u_Nr u_Nm (PAPER, eq. 24)."""
+    u_Nm = u_N - b * bd * a
+    if exact:
+        return 2.0 * PI * rho * b * u_Nm * u_Nm
+    return 2.0 * PI * rho * b * (u_N + b * bd * (0.5 - a)) * u_Nm
+
+
+@_jit
+def _polhamus_normal(u_N, bd, b, a, phi, rho, exact, turn):
+    """strip.polhamus: (F_N, F_P) per unit span, eqs. (100)-(102), T_P by errata A2."""
+    F_PQ = _suction(u_N, bd, b, a, rho, exact)
+    if turn == 0:
+        v = u_N - b * bd * a
+    elif turn == 1:
+        v = u_N - b * bd * (1.0 + a)
+    else:
+        v = u_N
+    T_P = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (0.0 if v == 0.0 else v))
+    return F_PQ * math.sqrt(1.0 + phi * phi) * T_P, -F_PQ
+
+
+@_jit
+def _wake_input(u_P, u_N, bd, sb, cb, b, a, phi, rho, exact, turn, pol_on, vertical):
+    """WingAero._wake_input: the force per unit span the wake models work on (Section 6.8, errata A4)."""
+    F = 2.0 * PI * rho * b * u_P * (u_N + b * bd * (0.5 - a))  # eq. (23)
+    pN = 0.0
+    pP = 0.0
+    if pol_on:
+        pN, pP = _polhamus_normal(u_N, bd, b, a, phi, rho, exact, turn)
+        F = F + pN
+    if vertical:
+        par = _suction(u_N, bd, b, a, rho, exact)
+        if pol_on:
+            par = par + pP
+        return F * cb + par * sb
+    return F
+
+
+@_jit
+def _advance(x, u_prev, A, rate, i, u, ds):
+    """IndicialState.advance for strip i: exact for u linear in s over the step; returns -sum x_j."""
+    du = u - u_prev[i]
+    y = 0.0
+    for j in range(A.shape[0]):
+        z = ds * rate[j]
+        em = math.expm1(-z)
+        ph = -em / z if z > 1e-300 else 1.0
+        xn = x[i, j] * (1.0 + em) + du * A[j] * ph
+        x[i, j] = xn
+        y -= xn
+    u_prev[i] = u
+    return y
+
+
+@_jit
+def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
+              sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev, gamma_prev,
+              wg, wxv, wzv, meta, bx, bg, bz,
+              u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
+              out, total, w_N):
+    """One step of WingAero.step (reference: flapsim.aero.model).  Writes ``out`` (6, 3, n) (component loads
+    per strip, N and N m), ``total`` (3, n) (enabled components) and ``w_N`` (n); advances the state.
+
+    Returns 1 if a stroke reversal happened at this step, else 0.  The caller has checked the inputs.
+    """
+    n = u_P.shape[0]
+    r, b, a, phi = geo[0], geo[1], geo[2], geo[3]
+    te_arm, le_arm, delta, dr = geo[4], geo[5], geo[6], geo[7]
+    rho, kf = cfg[CFG_RHO], cfg[CFG_KF]
+    exact, turn = cfg[CFG_EXACT] != 0.0, int(cfg[CFG_TURN])
+    vertical, pol_on = cfg[CFG_VERT] != 0.0, cfg[CFG_POL] != 0.0
+    zp, zw = cfg[CFG_PP], cfg[CFG_WP]
+    ref = int(cfg[CFG_REF])
+    first = sc[_STEPS] == 0.0
+    time = sc[_TIME] + (0.0 if first else dt)
+    x_h0 = theta  # x_h = r theta, z_h = -r sin psi (unrolled stroke plane, flapsim.aero.wake)
+    spsi = math.sin(psi)
+
+    # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6)
+    reversal = 0
+    x_ref = r[ref] * x_h0 + te_arm[ref] * math.cos(beta[ref])
+    if not first:
+        dx = x_ref - sc[_XREF]
+        d = 0.0 if abs(dx) <= 1e-12 * cfg[CFG_R] else (1.0 if dx > 0.0 else -1.0)
+        if d != 0.0 and sc[_DIR] != 0.0 and d != sc[_DIR]:
+            reversal = 1
+            _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, meta, bx, bg, bz, time)
+        if d != 0.0:
+            sc[_DIR] = d
+    sc[_XREF] = x_ref
+
+    # ---- the shedding buffer: merge in place when full (SecondaryWake._compact)
+    cap = bx.shape[0]
+    if int(meta[_LEN]) == cap:
+        m = cap // 2
+        gtmp = np.empty((m, n))
+        xtmp = np.empty((m, n))
+        _bin(bx, bg, cap, m, n, gtmp, xtmp)
+        bg[:m] = gtmp
+        bx[:m] = xtmp
+        meta[_LEN] = m
+    row = int(meta[_LEN])
+    count = int(meta[_COUNT])
+    lift = 0.0
+    for i in range(n):
+        bi, ai, rh = b[i], a[i], rho
+        uP, uN, bdi = u_P[i], u_N[i], bd[i]
+        cb, sb = math.cos(beta[i]), math.sin(beta[i])
+        x_h = r[i] * x_h0
+        z_h = r[i] * -spsi
+        u_Nm = uN - bi * bdi * ai
+        u_Nr = uN + bi * bdi * (0.5 - ai)
+        # quasi-steady, eqs. (23), (24)/A1, (44) with the errata
+        out[0, 0, i] = 2.0 * PI * rh * bi * uP * u_Nr
+        out[0, 1, i] = _suction(uN, bdi, bi, ai, rh, exact)
+        out[0, 2, i] = PI * rh * bi * bi * uP * (uN * (1.0 + 2.0 * ai) - 2.0 * bdi * bi * ai * ai)
+        # Polhamus, eqs. (100)-(102), acting at polhamus_point (A10)
+        pN, pP = _polhamus_normal(uN, bdi, bi, ai, phi[i], rh, exact, turn)
+        out[1, 0, i] = pN
+        out[1, 1, i] = pP
+        out[1, 2, i] = pN * bi * (ai - zp)
+        # added mass: Dirichlet eqs. (65)-(67), (76), (86), (88); Kutta-Joukowski eqs. (68)-(70), (77), (90), (92)
+        out[4, 0, i] = PI * rh * bi * bi * (uNd[i] - bdd[i] * bi * ai)
+        out[4, 1, i] = 0.0 if exact else -PI * rh * bi * bi * bdi * u_Nm
+        out[4, 2, i] = PI * rh * bi ** 3 * ai * uNd[i] - PI * rh * bi ** 4 * bdd[i] * (ai * ai + 0.125)
+        acc_r = uNd[i] + bdd[i] * bi * (0.5 - ai)
+        out[5, 0, i] = 2.0 * PI * rh * bi * bi * acc_r * kf
+        out[5, 1, i] = -2.0 * PI * rh * bi * bi * bdi * u_Nr * kf
+        out[5, 2, i] = PI * rh * bi ** 3 * (2.0 * ai - 0.5) * acc_r * kf
+        # distance travelled in semichords (A5), trapezoidal
+        speed = math.hypot(uP, uN)
+        if first:
+            ds = 0.0
+        else:
+            ds = (speed + speed_prev[i]) * (0.5 * dt) / bi
+            s[i] += ds
+        speed_prev[i] = speed
+        # primary wake: Wagner (Sections 6.2, 6.6)
+        F = 2.0 * PI * rh * bi * uP * u_Nr
+        if pol_on:
+            F = F + pN
+        if vertical:
+            par = out[0, 1, i]
+            if pol_on:
+                par = par + pP
+            base = F * cb + par * sb
+        else:
+            base = F
+        y_w = _advance(wag_x, wag_u, A_w, b_w, i, base, ds)
+        # shed vorticity (eqs. 19-20) into the stroke's buffer
+        gamma = TWO_PI * bi * (uN + bi * bdi * (0.5 - ai))
+        bx[row, i] = x_h + te_arm[i] * cb
+        bg[row, i] = gamma - gamma_prev[i]
+        bz[i] += z_h - te_arm[i] * sb
+        gamma_prev[i] = gamma
+        # secondary wakes at the LE through Küssner (A7, A8)
+        if count:
+            xl = x_h - le_arm[i] * cb
+            zl = z_h + le_arm[i] * sb
+            d2 = delta[i] * delta[i]
+            wx = 0.0
+            wz = 0.0
+            for k in range(count):
+                dz = zl - wzv[k, 0, i]
+                c = dz * dz + d2
+                sq = 0.0
+                sx = 0.0
+                for j in range(wg.shape[1]):
+                    dxv = xl - wxv[k, j, i]
+                    q = wg[k, j, i] / (dxv * dxv + c)
+                    sq += q
+                    sx += q * dxv
+                wx -= sq * dz
+                wz += sx
+            wx /= TWO_PI  # wake.induced_velocity: Gamma/(2 pi) (-(z - zv), x - xv) / (d^2 + delta^2)
+            wz /= TWO_PI
+            wn = wx * sb + wz * cb  # eq. (121)
+            dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, phi[i], rh, exact, turn, pol_on, vertical) - base
+        else:
+            wn = 0.0
+            dF_K = 0.0
+        w_N[i] = wn
+        y_k = dF_K + _advance(kus_x, kus_u, A_k, b_k, i, dF_K, ds)
+        arm = bi * (ai - zw)
+        if vertical:
+            out[2, 0, i], out[2, 1, i], out[2, 2, i] = y_w * cb, y_w * sb, y_w * cb * arm
+            out[3, 0, i], out[3, 1, i], out[3, 2, i] = y_k * cb, y_k * sb, y_k * cb * arm
+        else:
+            out[2, 0, i], out[2, 1, i], out[2, 2, i] = y_w, 0.0, y_w * arm
+            out[3, 0, i], out[3, 1, i], out[3, 2, i] = y_k, 0.0, y_k * arm
+        # per strip, then the enabled total
+        for q3 in range(3):
+            tot = 0.0
+            for c6 in range(6):
+                out[c6, q3, i] *= dr[i]
+                if cfg[CFG_ON + c6] != 0.0:
+                    tot += out[c6, q3, i]
+            total[q3, i] = tot
+        lift += total[0, i] * cb + total[1, i] * sb  # F_V, eq. (130)
+    meta[_LEN] = row + 1
+    meta[_BW] += 1.0
+    if not first:
+        sc[_IMPULSE] += lift * dt
+    sc[_TMIN] = min(sc[_TMIN], theta)
+    sc[_TMAX] = max(sc[_TMAX], theta)
+    sc[_STEPS] += 1.0
+    sc[_TIME] = time
+    return reversal

@@ -1,0 +1,22 @@
+"""The benchmark in its quick mode: it runs and reports every figure the README quotes (not how fast)."""
+
+import json
+import math
+import subprocess
+import sys
+
+
+def test_bench_quick_mode_runs_and_reports_every_figure():
+    out = subprocess.run([sys.executable, "-m", "flapsim", "bench", "--quick", "--json"], capture_output=True,
+                         text=True, timeout=600, check=True)
+    r = json.loads(out.stdout)
+    for key in ("bare_us_per_step", "aero_us_per_step", "fluid_us_per_step", "ratio", "fluid_ratio",
+                "realtime_factor", "strips_per_wing", "aero_reference_us_per_step"):
+        assert key in r and math.isfinite(r[key]) and r[key] > 0, key
+    assert r["quick"] is True
+    assert r["ratio"] == r["aero_us_per_step"] / r["bare_us_per_step"]
+    assert set(r["aero_us_per_step_by_strips"]) == {"4", "8", "16", "32"}
+    assert set(r["aero_us_per_step_by_remembered_strokes"]) == {"1", "2", "5", "10", "20"}
+    assert r["parallel"]["processes"] == 2 and r["parallel"]["slowdown"] > 0
+    assert r["robofly"]["wall_s"] > 0
+    assert "bench: repetition 1/1" in out.stderr  # progress goes to stderr, the JSON alone to stdout
