@@ -82,7 +82,7 @@ def _parallel(steps: int, warm: int, n: int) -> float:
     return statistics.median(out)
 
 
-def measure(repeats: int = 5, steps: int = 3000, *, quick: bool = False, progress=None) -> dict:
+def measure(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
     """Run the benchmark; return medians (seconds) and derived figures.  ``quick``: tiny runs, checks it works."""
     from . import robofly
 

@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 from ..aero.compiled import aero_step
 
-__all__ = ["wing_step", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
+__all__ = ["wing_step", "session_step", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
 
 OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS = 0, 1, 2, 4
 
@@ -130,3 +131,95 @@ def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, d
         uN_prev[i] = u_N[i]
         bd_prev[i] = bd[i]
     return status
+
+
+# ---- all wings of a session in one call ---------------------------------------------------------------
+# Handing ~50 arrays to a numba kernel costs ~4 us per call (unboxing each); a session therefore keeps
+# every array its wings' kernels touch as views into one flat float64 "arena", and one call steps them all.
+
+#: The arrays of one wing in the arena, in the order the kernel reads them: (owner, attribute) in
+#: :func:`_owners`, shape from :func:`_shape`.
+SLOTS = ("cfg", "geo", "A_w", "b_w", "A_k", "b_k", "p_body", "E_body", "up", "e_ref",
+         "sc", "hist", "wag_x", "wag_u", "kus_x", "kus_u", "s", "speed_prev", "gamma_prev",
+         "wg", "wxv", "wzv", "meta", "bx", "bg", "bz", "uN_prev", "bd_prev",
+         "kin", "P", "vec", "ang", "wrench", "out", "total", "w_N")
+_HEAD = ("n", "kw", "kk", "K", "M", "cap", "body", "root", "up_body")
+_NH = len(_HEAD)
+
+
+def _owners(w):
+    """(object, attribute) holding each slot's array for one coupling wing ``w`` (session._Wing)."""
+    st, aero, o = w.state, w.aero, w.out
+    return [(aero, "_cfg"), (aero, "_geo"), (st.wagner, "_A"), (st.wagner, "_b"), (st.kussner, "_A"),
+            (st.kussner, "_b"), (w, "p_body"), (w, "E_body"), (w, "up_local"), (w, "e_ref"),
+            (st, "sc"), (st, "hist"), (st.wagner, "x"), (st.wagner, "u_prev"), (st.kussner, "x"),
+            (st.kussner, "u_prev"), (st, "s"), (st, "speed_prev"), (st, "gamma_prev"),
+            (st.wake, "gamma"), (st.wake, "x"), (st.wake, "z"), (st.wake, "meta"), (st.wake, "_bx"),
+            (st.wake, "_bg"), (st.wake, "_bz"), (w, "u_N_prev"), (w, "beta_dot_prev"),
+            (w, "kin"), (o, "_P"), (o, "_vec"), (o, "_ang"), (o, "_wrench"), (w, "loads_buf"), (w, "total_buf"),
+            (w, "w_N_buf")]
+
+
+class Arena:
+    """Every array of the compiled wings of one session as views into one buffer, and the call that steps them.
+
+    Building it moves the arrays (same values) into the buffer and rebinds the owners' attributes to the
+    views, so the numpy code and the user see the very arrays the kernel writes.
+    """
+
+    def __init__(self, wings):
+        owners = [_owners(w) for w in wings]
+        sizes = [[int(np.asarray(getattr(obj, attr)).size) for obj, attr in row] for row in owners]
+        total = sum(sum(r) for r in sizes)
+        self.buffer = np.zeros(max(total, 1))
+        self.layout = np.zeros((len(wings), _NH + len(SLOTS)), dtype=np.int64)
+        pos = 0
+        for k, (w, row, sz) in enumerate(zip(wings, owners, sizes)):
+            wk = w.state.wake
+            self.layout[k, :_NH] = (w.decl.wing.n_strips, w.state.wagner.x.shape[1], w.state.kussner.x.shape[1],
+                                    wk.gamma.shape[0], wk.gamma.shape[1], wk._bx.shape[0], w.body, w.root, w.up_body)
+            for j, ((obj, attr), size) in enumerate(zip(row, sz)):
+                old = np.ascontiguousarray(getattr(obj, attr), dtype=np.float64)
+                view = self.buffer[pos:pos + size].reshape(old.shape)
+                view[...] = old
+                setattr(obj, attr, view)
+                self.layout[k, _NH + j] = pos
+                pos += size
+        self.status = np.zeros(len(wings), dtype=np.int64)
+
+    def step(self, xpos, xmat, cvel, subtree_com, xipos, wind, dt) -> np.ndarray:
+        """Step every wing; returns each wing's status bits (see :func:`wing_step`)."""
+        session_step(xpos, xmat, cvel, subtree_com, xipos, wind, dt, self.buffer, self.layout, self.status)
+        return self.status
+
+
+@numba.njit(cache=True, nogil=True)
+def _v(buf, o, size):
+    return buf[o:o + size]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def session_step(xpos, xmat, cvel, subtree_com, xipos, wind, dt, buf, layout, status):
+    """:func:`wing_step` for every wing of an :class:`Arena`."""
+    for k in range(layout.shape[0]):
+        L = layout[k]
+        n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
+        o = L[_NH:]
+        kin = _v(buf, o[28], 6 * n).reshape((6, n))
+        status[k] = wing_step(
+            xpos, xmat, cvel, subtree_com, xipos, L[6], L[7], L[8], wind, dt,
+            _v(buf, o[6], n * 3).reshape((n, 3)), _v(buf, o[7], 9).reshape((3, 3)), _v(buf, o[8], 3),
+            _v(buf, o[9], 3), _v(buf, o[26], n), _v(buf, o[27], n),
+            _v(buf, o[0], o[1] - o[0]), _v(buf, o[1], 8 * n).reshape((8, n)),
+            _v(buf, o[2], kw), _v(buf, o[3], kw), _v(buf, o[4], kk), _v(buf, o[5], kk),
+            _v(buf, o[10], o[11] - o[10]), _v(buf, o[11], 8).reshape((2, 4)),
+            _v(buf, o[12], n * kw).reshape((n, kw)), _v(buf, o[13], n),
+            _v(buf, o[14], n * kk).reshape((n, kk)), _v(buf, o[15], n),
+            _v(buf, o[16], n), _v(buf, o[17], n), _v(buf, o[18], n),
+            _v(buf, o[19], K * M * n).reshape((K, M, n)), _v(buf, o[20], K * M * n).reshape((K, M, n)),
+            _v(buf, o[21], K * n).reshape((K, 1, n)), _v(buf, o[22], 4),
+            _v(buf, o[23], cap * n).reshape((cap, n)), _v(buf, o[24], cap * n).reshape((cap, n)), _v(buf, o[25], n),
+            kin[0], kin[1], kin[2], kin[3], kin[4], kin[5],
+            _v(buf, o[29], n * 3).reshape((n, 3)), _v(buf, o[30], 15).reshape((5, 3)), _v(buf, o[31], 3),
+            _v(buf, o[32], 6), _v(buf, o[33], 18 * n).reshape((6, 3, n)), _v(buf, o[34], 3 * n).reshape((3, n)),
+            _v(buf, o[35], n))

@@ -91,7 +91,7 @@ class WingState:
 
     @property
     def loads(self) -> WingLoads | None:
-        if self._loads is None and self._make_loads is not None:
+        if self._loads is None and self._make_loads is not None and self._stepped:
             self._loads = self._make_loads()
         return self._loads
 
@@ -145,7 +145,7 @@ class _Wing:
         self.loads_buf = np.zeros((len(COMPONENT_NAMES), 3, n))
         self.total_buf = np.zeros((3, n))
         self.w_N_buf = np.zeros(n)
-        self.kernel_args = None
+        self.up_local = np.array(decl.up, dtype=float)
 
     def reset(self) -> None:
         self.state.reset()
@@ -221,6 +221,12 @@ class Aerodynamics:
         self._warned_resolution = False
         self.steps = 0
         self._init_reference()
+        self._arena = None
+        if self.backend == "compiled":
+            self._arena = fastpath.Arena(self.wings)  # every array the kernel touches, in one buffer
+            for w in self.wings:
+                w.state.__dict__.pop("_kernel_args", None)
+                w.out._make_loads, w.out._arrays = w.make_loads, (w.loads_buf, w.total_buf)
         self._observers: list = []
         self._stab_dofs = np.zeros(0, dtype=int)
         self._stab_inertia = np.zeros(0)
@@ -378,11 +384,7 @@ class Aerodynamics:
     def _advance(self, data, t: float, dt: float) -> None:
         self._wind_now = self._wind_at(t)
         if self.backend == "compiled":
-            views = self._views
-            if views is None or views[0] is not data:
-                views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos))
-            for w in self.wings:
-                self._wing_step_compiled(w, views[1], t, dt)
+            self._step_compiled(data, t, dt)
         else:
             results = [self._wing_step_reference(w, data, t, dt) for w in self.wings]
             for w, wrench in zip(self.wings, results):
@@ -391,26 +393,21 @@ class Aerodynamics:
         if not self._warned_resolution and any(w.out.reversal for w in self.wings):
             self._check_resolution(t)
 
-    def _wing_step_compiled(self, w: _Wing, arrays, t: float, dt: float) -> None:
-        o = w.out
-        if w.kernel_args is None:  # the arrays a wing's kernel works on never change identity
-            k = w.kin
-            w.kernel_args = (
-                (w.body, w.root, w.up_body),
-                (w.p_body, w.E_body, w.decl.up, w.e_ref, w.u_N_prev, w.beta_dot_prev,
-                 *w.aero.kernel_arguments(w.state), k[0], k[1], k[2], k[3], k[4], k[5],
-                 o._P, o._vec, o._ang, o._wrench, w.loads_buf, w.total_buf, w.w_N_buf))
-        ids, rest = w.kernel_args
-        status = fastpath.wing_step(*arrays, *ids, self._wind_now, dt, *rest)
-        if status & fastpath.BAD_KINEMATICS:
-            raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
-        o._stepped = True
-        o.reversal = bool(status & fastpath.REVERSAL)
-        o._loads, o._make_loads = None, w.make_loads
-        o._arrays = (w.loads_buf, w.total_buf)
-        if status & fastpath.BAD_LOADS:
-            o._wrench[:] = 0.0
-            self._raise_non_finite(w, w.loads_buf, t)
+    def _step_compiled(self, data, t: float, dt: float) -> None:
+        views = self._views
+        if views is None or views[0] is not data:
+            views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos))
+        status = self._arena.step(*views[1], self._wind_now, dt)
+        for w, st in zip(self.wings, status):
+            o = w.out
+            o._loads = None
+            o.reversal = bool(st & fastpath.REVERSAL)
+            if st & fastpath.BAD_KINEMATICS:
+                raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
+            o._stepped = True
+            if st & fastpath.BAD_LOADS:
+                o._wrench[:] = 0.0
+                self._raise_non_finite(w, w.loads_buf, t)
 
     def _loads_from_buffers(self, w: _Wing) -> WingLoads:
         st, o = w.state, w.out
