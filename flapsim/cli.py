@@ -177,13 +177,17 @@ def cmd_hover(args) -> int:
     if args.seconds is not None and not (0 < args.seconds <= 600):
         print("flapsim hover: --seconds must lie in (0, 600]", file=sys.stderr)
         return 2
+    if args.controller is not None:
+        import dataclasses
+
+        sc = dataclasses.replace(sc, controller_kind=args.controller)
     res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
     s = res.summary
     if args.json:
         print(json.dumps(s, indent=2))
         return 0
     tr = s["trim"]
-    print(f"{sc.name}: {sc.description}")
+    print(f"{sc.name}: {sc.description} [controller: {s['controller']}]")
     print(f"trim: amplitude {tr['amplitude']:.4f} rad, bias {tr['bias']:+.4f} rad, body pitch "
           f"{tr['body_pitch_deg']:+.2f} deg at {tr['frequency']:g} Hz; residual force "
           f"{max(abs(v) for v in tr['residual_force_N']):.1e} N, moment {max(abs(v) for v in tr['residual_moment_Nm']):.1e} N m")
@@ -196,6 +200,19 @@ def cmd_hover(args) -> int:
         dbl = f"{g['doubling_s']:.3f} s" if g.get("doubling_s") else "n/a"
         print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl}")
     print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else ""))
+    return 0
+
+
+def cmd_modes(args) -> int:
+    from .aero import AeroConfig
+    from .hover import sim
+
+    say = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    lm = sim.linear_for(args.variant, AeroConfig(), progress=say)
+    if args.json:
+        print(json.dumps({"variant": args.variant, "trim": lm.trim.as_dict(), **lm.as_dict()}, indent=2))
+        return 0
+    print(lm.report())
     return 0
 
 
@@ -231,7 +248,13 @@ def main(argv=None) -> int:
     h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
     h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
+    h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
+                   help="the controller (default: the scenario's controller_kind, cascaded unless it says lqr)")
     h.set_defaults(func=cmd_hover)
+    mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes")
+    mo.add_argument("--variant", choices=["actuated", "passive"], default="actuated")
+    mo.add_argument("--json", action="store_true", help="print A, B (with units), the modes and the trim as JSON")
+    mo.set_defaults(func=cmd_modes)
     b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side")
     b.add_argument("--repeats", type=int, default=9, help="interleaved repetitions, medians reported (default 9)")
     b.add_argument("--steps", type=int, default=2000, help="timed steps per case and repetition (default 2000)")

@@ -20,9 +20,22 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     position_m = [0.0, 0.0, 0.3]
     yaw_deg = 0.0
 
+    controller_kind = "cascaded"  # or "lqr": LQR on the linear model from full simulations
+
     [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
     rate_hz = 68.0
     attitude_hz = 5.0
+
+    [lqr]                         # LQRWeights (Bryson's rule): acceptable deviations, SI units
+    rate_hz = 68.0
+    position_m = 0.03
+    velocity_m_s = 0.1
+    angle_rad = 0.1
+    rate_rad_s = 2.0
+    yaw_rad = 0.2
+    integral_m_s = 0.01           # integral of the position error (LQI)
+    input_fraction = 0.05         # of each wingbeat input's range
+    error_limit_m = 0.05          # position error clipped to this per axis
 
     [sensors]
     position_noise_m = 0.0
@@ -67,6 +80,7 @@ import numpy as np
 
 from .aero import COMPONENT_NAMES, AeroConfig, Components
 from .hover.control import HoverGains
+from .hover.linear import LQRWeights
 from .paths import SCENARIOS_DIR
 
 __all__ = ["Scenario", "ScenarioError", "load", "SCENARIOS"]
@@ -128,6 +142,8 @@ class Scenario:
     setpoint_position: tuple = (0.0, 0.0, 0.3)
     setpoint_yaw_deg: float = 0.0
     gains: dict = dataclasses.field(default_factory=dict)
+    controller_kind: str = "cascaded"
+    lqr: dict = dataclasses.field(default_factory=dict)
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     gyro_noise_rad_s: float = 0.0
@@ -166,7 +182,10 @@ class Scenario:
 
 
 _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "hold_beats", "start", "setpoint",
-        "controller", "sensors", "wind", "aero", "metrics", "events"}
+        "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
+CONTROLLER_KINDS = ("cascaded", "lqr")
+_LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights)}
+_LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0))
 
 
 def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
@@ -212,6 +231,14 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
     gains = data.get("controller", {})
     _keys(f"{source}: [controller]", gains, set(_GAIN_RANGES))
     kw["gains"] = {k: _num(f"{source}: controller.{k}", v, *_GAIN_RANGES[k]) for k, v in gains.items()}
+    if "controller_kind" in data:
+        if data["controller_kind"] not in CONTROLLER_KINDS:
+            raise ScenarioError(f"{source}: controller_kind must be one of {list(CONTROLLER_KINDS)}, "
+                                f"got {data['controller_kind']!r}")
+        kw["controller_kind"] = data["controller_kind"]
+    lq = data.get("lqr", {})
+    _keys(f"{source}: [lqr]", lq, set(_LQR_RANGES))
+    kw["lqr"] = {k: _num(f"{source}: lqr.{k}", v, *_LQR_RANGES[k]) for k, v in lq.items()}
     se = data.get("sensors", {})
     _keys(f"{source}: [sensors]", se, {"position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s", "delay_s"})
     for k, hi in (("position_noise_m", 1.0), ("attitude_noise_rad", 1.0), ("gyro_noise_rad_s", 100.0), ("delay_s", 1.0)):

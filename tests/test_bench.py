@@ -5,6 +5,8 @@ import math
 import subprocess
 import sys
 
+import pytest
+
 
 def test_bench_quick_mode_runs_and_reports_every_figure():
     out = subprocess.run([sys.executable, "-m", "flapsim", "bench", "--quick", "--json"], capture_output=True,
@@ -14,7 +16,7 @@ def test_bench_quick_mode_runs_and_reports_every_figure():
                 "realtime_factor", "strips_per_wing", "aero_reference_us_per_step"):
         assert key in r and math.isfinite(r[key]) and r[key] > 0, key
     assert r["quick"] is True
-    assert r["ratio"] == r["aero_us_per_step"] / r["bare_us_per_step"]
+    assert r["ratio"] == pytest.approx(r["aero_us_per_step"] / r["bare_us_per_step"], rel=1e-12)
     assert set(r["aero_us_per_step_by_strips"]) == {"4", "8", "16", "32"}
     assert set(r["aero_us_per_step_by_remembered_strokes"]) == {"1", "2", "5", "10", "20"}
     assert r["parallel"]["processes"] == 2 and r["parallel"]["slowdown"] > 0

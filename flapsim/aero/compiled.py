@@ -62,7 +62,7 @@ def pack_config(aero) -> np.ndarray:
     c[CFG["r_in"]] = wing.r_active if cfg.swept_area_excludes_root else 0.0
     c[CFG["R"]] = wing.R
     c[CFG["ref"]] = aero._ref
-    for i, name in enumerate(COMPONENT_NAMES):
+    for name in COMPONENT_NAMES:
         c[CFG["on_" + name]] = getattr(cfg.components, name)
     return c
 

@@ -18,6 +18,7 @@ from .vehicle import Hummingbird
 __all__ = ["HoverResult", "run", "trim_for"]
 
 _TRIMS: dict = {}
+_LINEAR: dict = {}
 
 
 def trim_for(variant: str, config: AeroConfig, progress=None):
@@ -26,6 +27,29 @@ def trim_for(variant: str, config: AeroConfig, progress=None):
     if key not in _TRIMS:
         _TRIMS[key] = trim_mod.solve(Hummingbird(variant, config=config), progress=progress)
     return _TRIMS[key]
+
+
+def linear_for(variant: str, config: AeroConfig, progress=None):
+    """The linear hover model of ``variant`` about its trim (identified once per process)."""
+    from . import linear
+
+    key = (variant, config)
+    if key not in _LINEAR:
+        _LINEAR[key] = linear.linearise(Hummingbird(variant, config=config), trim_for(variant, config, progress),
+                                        progress=progress)
+    return _LINEAR[key]
+
+
+def make_controller(scenario, mass: float, progress=None):
+    """The controller a scenario asks for: open loop, the cascaded controller or LQR, with its gains."""
+    sc = scenario
+    if sc.open_loop:
+        return OpenLoop()
+    if sc.controller_kind == "lqr":
+        from .linear import LQRHover, LQRWeights
+
+        return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights(**sc.lqr))
+    return CascadedHover(HoverGains(**sc.gains), mass=mass)
 
 
 @dataclasses.dataclass
@@ -70,7 +94,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     hb = Hummingbird(sc.variant, config=cfg, wind=wind)
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
-        controller = OpenLoop() if sc.open_loop else CascadedHover(HoverGains(**sc.gains), mass=hb.mass)
+        controller = make_controller(sc, hb.mass, progress=say)
     sensors = Sensors(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
                       gyro_noise=sc.gyro_noise_rad_s, delay=sc.delay_s, seed=sc.seed)
     start_cmd = tr.command
@@ -180,6 +204,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "min_joint_limit_margin_rad": worst_margin,
         "trim": tr.as_dict(),
         "open_loop": bool(sc.open_loop),
+        "controller": type(controller).__name__,
     }
     if sc.open_loop:
         tilt = np.array(rows_tilt)

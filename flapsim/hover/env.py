@@ -1,0 +1,294 @@
+"""A dm_control (composer) hover task for the hummingbird robot, with the dm_env API.
+
+Three lines::
+
+    import flapsim.hover.env as fenv
+    env = fenv.hover_env(seed=0)
+    ts = env.reset(); ts = env.step(env.task.trim_action)
+
+* **Observations** (what a flight controller has): ``gyro`` (rad/s, IMU
+  frame), ``accelerometer`` (m/s^2, IMU frame), ``position`` (m, world, e.g.
+  motion capture), ``orientation`` (quaternion w x y z), ``setpoint`` (m) and
+  ``previous_action`` (the last wingbeat command).
+* **Actions**: the wingbeat command ``(amplitude rad, differential rad, bias rad,
+  split_cycle cycles, frequency Hz, pitch_amplitude rad)``, bounded by
+  :data:`flapsim.hover.wingbeat.LIMITS` in the action spec; a command that
+  would pass the stroke limit (amplitude + |differential|/2 + |bias| > 1.63 rad)
+  has its amplitude reduced.  A command takes effect at the next stroke
+  reversal and blends in over half a wingbeat (:class:`ModulatedWingbeat`).
+* **Reward** in (-effort_weight * 6, 1]: ``exp(-|p - p_set|^2 / position_scale^2)
+  * exp(-tilt^2 / tilt_scale^2) - effort_weight * sum(((a - a_trim) / range)^2)``.
+* **Termination** (discount 0): the body below ``floor_margin`` m, tilted past
+  90 deg, or outside a box of half-size ``box_m`` around the setpoint.
+* **Start**: at the setpoint, offset uniformly by up to ``start_position_m``,
+  ``start_angle_deg`` (roll, pitch, yaw about the trim attitude) and
+  ``start_velocity``, wings on the pattern at the trim command, flapped for
+  ``hold_beats`` wingbeats with the body held so that the wake is periodic;
+  optional steady wind, uniform in direction in the horizontal plane, of speed
+  up to ``max_wind`` m/s (drawn per episode).
+
+The aerodynamics enter through :class:`flapsim.coupling.DmControlHook` in
+``before_substep``, so composer's recompilation on reset is safe; the servos
+are re-bound on each new model first (they must see it before the
+aerodynamics add their stabiliser's armature).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+from dm_control import composer, mjcf
+from dm_control.composer.observation import observable
+from dm_env import specs
+
+from ..aero import AeroConfig
+from ..coupling import DmControlHook
+from ..coupling.servos import JointServos
+from ..paths import model_path
+from .vehicle import KEYFRAME, SIDES, TORSO, VARIANTS
+from .wingbeat import LIMITS, ModulatedWingbeat, WingbeatCommand
+
+__all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
+
+ACTION_NAMES = tuple(LIMITS)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskOptions:
+    """Options of :class:`HoverTask` (SI units).
+
+    Attributes
+    ----------
+    setpoint : tuple of 3 floats
+        Where to hover, m (world).
+    control_timestep : float
+        Seconds between actions (default 14.7 ms: 147 physics steps, about half a wingbeat).
+    start_position_m, start_angle_deg, start_velocity : float
+        Largest random offset of the start from the setpoint (m), of roll/pitch/yaw from the trim
+        attitude (deg) and of each velocity component (m/s).  0 for a fixed start.
+    max_wind : float
+        Largest steady horizontal wind speed drawn per episode, m/s (0: still air).
+    position_scale, tilt_scale_deg, effort_weight : float
+        Reward shape: position error (m) and tilt (deg) scales, effort weight (dimensionless).
+    box_m : float
+        Half-size of the box around the setpoint the vehicle must stay in, m.
+    floor_margin : float
+        Lowest allowed centre-of-mass height, m.
+    hold_beats : int
+        Wingbeats flapped with the body held before the episode starts.
+    """
+
+    setpoint: tuple = (0.0, 0.0, 0.3)
+    control_timestep: float = 0.0147
+    start_position_m: float = 0.03
+    start_angle_deg: float = 5.0
+    start_velocity: float = 0.05
+    max_wind: float = 0.0
+    position_scale: float = 0.05
+    tilt_scale_deg: float = 20.0
+    effort_weight: float = 0.01
+    box_m: float = 0.5
+    floor_margin: float = 0.03
+    hold_beats: int = 1
+
+    def __post_init__(self) -> None:
+        if len(self.setpoint) != 3 or not all(math.isfinite(float(v)) for v in self.setpoint):
+            raise ValueError(f"TaskOptions.setpoint must be three finite numbers (m), got {self.setpoint!r}")
+        for f in dataclasses.fields(self):
+            if f.name == "setpoint":
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"TaskOptions.{f.name} must be a finite number >= 0, got {v!r}")
+        for name in ("control_timestep", "position_scale", "tilt_scale_deg", "box_m"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"TaskOptions.{name} must be positive, got {getattr(self, name)!r}")
+        if not isinstance(self.hold_beats, int):
+            raise ValueError(f"TaskOptions.hold_beats must be an integer, got {self.hold_beats!r}")
+
+
+class _Scene(composer.Entity):
+    """The whole hummingbird scene file as composer's root entity (names stay unprefixed)."""
+
+    def _build(self, path: str):
+        self._mjcf_root = mjcf.from_path(path)
+
+    @property
+    def mjcf_model(self):
+        return self._mjcf_root
+
+
+def _rpy_quat(rpy) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_euler2Quat(q, np.asarray(rpy, dtype=float), "XYZ")
+    return q
+
+
+class HoverTask(composer.Task):
+    """Hold a setpoint with the hummingbird robot (see the module docstring).
+
+    Parameters
+    ----------
+    trim : flapsim.hover.trim.Trim
+        The hover trim (its command is the default action, its attitude the start's).
+    variant : {"actuated", "passive"}
+    options : TaskOptions
+    config : AeroConfig, optional
+    """
+
+    def __init__(self, trim, *, variant: str = "actuated", options: TaskOptions | None = None,
+                 config: AeroConfig | None = None):
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+        self.options = options or TaskOptions()
+        self.trim = trim
+        self.variant = variant
+        self._root = _Scene(str(model_path(VARIANTS[variant])))
+        self._hook = DmControlHook(config=config, wind=lambda t: self._wind)
+        self._wind = np.zeros(3)
+        self._model_address = None
+        self._lo = np.array([LIMITS[n][0] for n in ACTION_NAMES])
+        self._hi = np.array([LIMITS[n][1] for n in ACTION_NAMES])
+        self.trim_action = np.array(trim.command.as_tuple())
+        self._previous = self.trim_action.copy()
+        self._setpoint = np.asarray(self.options.setpoint, dtype=float)
+        self.pattern = ModulatedWingbeat(trim.command)
+        opts = self.options
+        h = float(self._root.mjcf_model.option.timestep or 0.002)
+        n = max(1, int(round(opts.control_timestep / h)))
+        self.set_timesteps(control_timestep=n * h, physics_timestep=h)
+        self._task_observables = {
+            "gyro": observable.Generic(lambda physics: physics.named.data.sensordata["gyro"].copy()),
+            "accelerometer": observable.Generic(lambda physics: physics.named.data.sensordata["accelerometer"].copy()),
+            "position": observable.Generic(lambda physics: physics.named.data.sensordata["position"].copy()),
+            "orientation": observable.Generic(lambda physics: physics.named.data.sensordata["orientation"].copy()),
+            "setpoint": observable.Generic(lambda physics: self._setpoint.copy()),
+            "previous_action": observable.Generic(lambda physics: self._previous.copy()),
+        }
+        for obs in self._task_observables.values():
+            obs.enabled = True
+
+    # -- composer.Task ------------------------------------------------------------------
+    @property
+    def root_entity(self):
+        return self._root
+
+    @property
+    def task_observables(self):
+        return self._task_observables
+
+    def action_spec(self, physics):
+        return specs.BoundedArray(shape=(len(ACTION_NAMES),), dtype=np.float64, minimum=self._lo, maximum=self._hi,
+                                  name="\t".join(ACTION_NAMES))
+
+    def _bind(self, physics) -> None:
+        """Servos for a new model (before the aerodynamics add their armature), then the aerodynamics."""
+        m = physics.model.ptr
+        if self._model_address == m._address:
+            return
+        self._servos = JointServos(m, {f"{joint}_{side}": (side, key) for side in SIDES
+                                       for key, joint in (("theta", "stroke"), ("psi", "deviation"),
+                                                          ("beta", "pitch"))},
+                                   keyframe=m.key(KEYFRAME).id)
+        self._torso = m.body(TORSO).id
+        self._pitch_adr = {side: int(m.joint(f"pitch_{side}").qposadr[0]) for side in SIDES}
+        self._model_address = m._address
+
+    def _drive(self, physics) -> None:
+        targets = self.pattern(float(physics.data.time))
+        self._servos.apply(physics.data.ptr, {(side, key): targets[side][key] for side in SIDES
+                                              for key in targets[side]})
+
+    def initialize_episode(self, physics, random_state):
+        self._bind(physics)
+        o, tr = self.options, self.trim
+        m, d = physics.model.ptr, physics.data.ptr
+        mujoco.mj_resetDataKeyframe(m, d, m.key(KEYFRAME).id)
+        u = lambda scale, k=3: random_state.uniform(-scale, scale, k) if scale > 0 else np.zeros(k)  # noqa: E731
+        pos = self._setpoint + u(o.start_position_m)
+        rpy = np.radians(u(o.start_angle_deg)) + np.array([0.0, tr.body_pitch, 0.0])
+        vel = u(o.start_velocity)
+        if o.max_wind > 0:
+            speed, heading = random_state.uniform(0.0, o.max_wind), random_state.uniform(0.0, 2 * math.pi)
+            self._wind = np.array([speed * math.cos(heading), speed * math.sin(heading), 0.0])
+        else:
+            self._wind = np.zeros(3)
+        d.qpos[:3], d.qpos[3:7] = pos, _rpy_quat(rpy)
+        # the hold runs at negative time, so that the episode (and composer's time limit) starts at t = 0
+        n_hold = int(round(o.hold_beats / tr.command.frequency / m.opt.timestep))
+        d.time = -n_hold * m.opt.timestep
+        self.pattern.reset(tr.command, t0=d.time)
+        targets = self.pattern(d.time)
+        for (side, key), adr in self._servos.qpos_addresses().items():
+            d.qpos[adr] = targets[side][key][0]
+        for side in SIDES:
+            d.qpos[self._pitch_adr[side]] = targets[side]["beta"][0]
+        self._hook.initialize_episode(physics, random_state)
+        hold_q = d.qpos[:7].copy()
+        for _ in range(n_hold):
+            self._drive(physics)
+            self._hook.before_substep(physics, random_state)
+            mujoco.mj_step(m, d)
+            d.qpos[:7], d.qvel[:6] = hold_q, 0.0
+        d.time = 0.0  # (removes the round-off of the summed steps, far below the coupling's time tolerance)
+        d.qvel[:3] = vel
+        mujoco.mj_forward(m, d)
+        self._previous = self.trim_action.copy()
+
+    def before_step(self, physics, action, random_state):
+        a = np.asarray(action, dtype=float)
+        if a.shape != self._lo.shape or not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be {len(ACTION_NAMES)} finite numbers ({', '.join(ACTION_NAMES)}), "
+                             f"got {action!r}")
+        cmd = WingbeatCommand.saturated(**dict(zip(ACTION_NAMES, a)))
+        self._previous = np.array(cmd.as_tuple())
+        self.pattern.command(cmd)
+
+    def before_substep(self, physics, action, random_state):
+        self._bind(physics)
+        self._drive(physics)
+        self._hook.before_substep(physics, random_state)
+
+    # -- reward, termination -------------------------------------------------------------
+    def _com(self, physics) -> np.ndarray:
+        return physics.data.subtree_com[self._torso].copy()
+
+    def _tilt(self, physics) -> float:
+        z = physics.data.xmat[self._torso].reshape(3, 3)[:, 2]
+        return math.degrees(math.acos(max(-1.0, min(1.0, float(z[2])))))
+
+    def get_reward(self, physics):
+        o = self.options
+        e = self._com(physics) - self._setpoint
+        tilt = self._tilt(physics)
+        effort = float(np.sum(((self._previous - self.trim_action) / (self._hi - self._lo)) ** 2))
+        return (math.exp(-float(e @ e) / o.position_scale ** 2) * math.exp(-(tilt / o.tilt_scale_deg) ** 2)
+                - o.effort_weight * effort)
+
+    def should_terminate_episode(self, physics):
+        o = self.options
+        c = self._com(physics)
+        return bool(c[2] < o.floor_margin or self._tilt(physics) > 90.0
+                    or np.any(np.abs(c - self._setpoint) > o.box_m))
+
+    def get_discount(self, physics):
+        return 0.0 if self.should_terminate_episode(physics) else 1.0
+
+
+def hover_env(seed=0, *, variant: str = "actuated", options: TaskOptions | None = None,
+              config: AeroConfig | None = None, time_limit: float = 5.0, progress=None) -> composer.Environment:
+    """A ready dm_env environment of :class:`HoverTask` with random seed ``seed``.
+
+    The hover trim is solved on first use (full simulations, ~10 s) and kept for the process.
+    ``time_limit`` is the episode length, s.
+    """
+    from .sim import trim_for
+
+    cfg = config or AeroConfig()
+    trim = trim_for(variant, cfg, progress=progress)
+    task = HoverTask(trim, variant=variant, options=options, config=cfg)
+    return composer.Environment(task, time_limit=time_limit, random_state=seed, strip_singleton_obs_buffer_dim=True,
+                                raise_exception_on_physics_error=True)

@@ -1,0 +1,400 @@
+"""Linear models of hover from full simulations, their modes, and an LQR controller designed on them.
+
+The cycle-averaged dynamics of a flapping vehicle are those of its
+*stroboscopic map*: sampled once per wingbeat at the same phase, the state
+``x`` (deviations from hover) evolves as ``x_{k+1} = Phi x_k + Gamma u`` for a
+constant input deviation ``u``.  :func:`linearise` measures ``Phi`` and
+``Gamma`` by central finite differences of full simulations (the indicial-
+Polhamus aerodynamics at every step, servos, the free body), each started at
+the trim with one state or input perturbed; the continuous model follows
+from the matrix logarithm,
+
+    T [[A, B], [0, 0]] = log [[Phi, Gamma], [0, I]],    T = one wingbeat,
+
+which is exact for linear dynamics whatever the ratio of the modes' time
+scales to T (a first-order difference quotient would not be).
+
+State (12), in the hover frame (yaw of the setpoint, body pitched at the
+trim): ``x, y, z`` (m, centre of mass), ``vx, vy, vz`` (m/s), ``roll, pitch,
+yaw`` (rad, rotation vector of the body relative to its trim attitude, body
+axes), ``p, q, r`` (rad/s, body rates).  Inputs (4): ``amplitude,
+differential, bias`` (rad) and ``split_cycle`` (cycles) about the trim.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+from .trim import Trim
+from .vehicle import Hummingbird
+from .wingbeat import WingbeatCommand
+
+__all__ = ["STATES", "STATE_UNITS", "INPUTS", "INPUT_UNITS", "LinearModel", "Mode", "linearise", "lqr",
+           "LQRHover", "LQRWeights", "expm", "logm"]
+
+STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
+STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
+LONGITUDINAL = ("x", "z", "vx", "vz", "pitch", "q")
+LATERAL = ("y", "vy", "roll", "yaw", "p", "r")
+INPUTS = ("amplitude", "differential", "bias", "split_cycle")
+INPUT_UNITS = ("rad", "rad", "rad", "cycle")
+#: Finite-difference steps (central), in the units above.
+STATE_STEPS = (0.01, 0.01, 0.01, 0.05, 0.05, 0.05, 0.02, 0.02, 0.02, 0.5, 0.5, 0.5)
+INPUT_STEPS = (0.02, 0.04, 0.02, 0.02)
+
+
+# ---- matrix functions (numpy only) -----------------------------------------------------------------------
+def expm(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a Taylor series (accurate to round-off)."""
+    M = np.asarray(M, dtype=float)
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))
+    s = max(0, int(math.ceil(math.log2(norm / 0.5))) + 1) if norm > 0.5 else 0
+    X = M / 2.0 ** s
+    E, term = np.eye(len(M)), np.eye(len(M))
+    for k in range(1, 30):
+        term = term @ X / k
+        E = E + term
+        if float(np.max(np.abs(term))) < 1e-18:
+            break
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+def logm(P: np.ndarray) -> np.ndarray:
+    """Principal matrix logarithm by inverse scaling and squaring (square roots by Denman-Beavers) and a series.
+
+    Raises ``ValueError`` if ``P`` has an eigenvalue on the closed negative real axis (no real logarithm).
+    """
+    P = np.asarray(P, dtype=float)
+    ev = np.linalg.eigvals(P)
+    if np.any((np.abs(ev.imag) < 1e-12) & (ev.real <= 0)):
+        raise ValueError("logm: the matrix has an eigenvalue on the negative real axis (the map is not the "
+                         "exponential of a real generator: sample it over a shorter time)")
+    n, k = len(P), 0
+    X = P.copy()
+    while float(np.linalg.norm(X - np.eye(n), 2)) > 0.25:
+        Y, Z = X.copy(), np.eye(n)
+        for _ in range(100):  # Denman-Beavers: Y -> sqrt(X)
+            Y, Z = 0.5 * (Y + np.linalg.inv(Z)), 0.5 * (Z + np.linalg.inv(Y))
+            if float(np.max(np.abs(Y @ Y - X))) < 1e-14 * max(1.0, float(np.max(np.abs(X)))):
+                break
+        X, k = Y, k + 1
+        if k > 60:
+            raise ValueError("logm: no convergence")
+    D = X - np.eye(n)
+    L, term = np.zeros((n, n)), np.eye(n)
+    for j in range(1, 200):
+        term = term @ D
+        L = L + ((-1) ** (j + 1)) * term / j
+        if float(np.max(np.abs(term))) / j < 1e-17:
+            break
+    return L * 2.0 ** k
+
+
+# ---- the linear model ----------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Mode:
+    """One eigenvalue of A with its eigenvector's leading states."""
+
+    eigenvalue: complex
+    kind: str  # "unstable oscillatory", "stable oscillatory", "unstable real", "subsidence", "neutral"
+    period_s: float | None
+    time_s: float | None  # doubling time (unstable) or half-life (stable), s
+    states: tuple  # the states with the largest share of the (scaled) eigenvector
+
+    def describe(self) -> str:
+        lam = self.eigenvalue
+        s = f"{lam.real:+9.3f} {lam.imag:+9.3f}j 1/s  {self.kind:<22}"
+        if self.period_s:
+            s += f" period {self.period_s:6.3f} s"
+        if self.time_s:
+            s += f"  {'doubles' if lam.real > 0 else 'halves'} in {self.time_s:6.3f} s"
+        return s + "  [" + ", ".join(self.states) + "]"
+
+
+@dataclasses.dataclass(frozen=True)
+class LinearModel:
+    """``x' = A x + B u`` about a hover trim (see the module docstring for states, inputs and units).
+
+    Attributes
+    ----------
+    A : ndarray (12, 12)
+        1/s (rows: rates of :data:`STATES`; e.g. A[vx, pitch] in m/s^2 per rad).
+    B : ndarray (12, 4)
+        Rates per unit input (e.g. B[vz, amplitude] in m/s^2 per rad).
+    Phi, Gamma : ndarray
+        The one-wingbeat map the model was identified from.
+    period : float
+        Wingbeat period T, s.
+    trim : Trim
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    Phi: np.ndarray
+    Gamma: np.ndarray
+    period: float
+    trim: Trim
+
+    def discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(Ad, Bd)`` of the model sampled every ``dt`` seconds with the input held (zero-order hold)."""
+        n, m = self.B.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:] = self.A * dt, self.B * dt
+        E = expm(M)
+        return E[:n, :n], E[:n, n:]
+
+    def modes(self, states=None) -> list[Mode]:
+        """The eigenvalues of A (or of its block over ``states``), fastest-growing first, each with the states
+        that dominate its eigenvector (after scaling each state by a typical excursion: 1 cm, 0.1 m/s, 0.1 rad,
+        1 rad/s, so that metres and radians weigh alike).  One entry per complex-conjugate pair."""
+        idx = [STATES.index(s) for s in (states or STATES)]
+        scale = np.array([0.01] * 3 + [0.1] * 3 + [0.1] * 3 + [1.0] * 3)[idx]
+        w, V = np.linalg.eig(self.A[np.ix_(idx, idx)])
+        out = []
+        for i in np.argsort(-w.real, kind="stable"):
+            lam = complex(w[i])
+            osc = abs(lam.imag) > 1e-9 * max(1.0, abs(lam.real))
+            if osc and lam.imag < 0:
+                continue  # the conjugate of a pair already listed
+            v = np.abs(V[:, i]) / scale
+            v = v / (v.max() or 1.0)
+            names = tuple(STATES[idx[j]] for j in np.argsort(-v) if v[j] > 0.3)[:4]
+            if abs(lam) < 1e-2:
+                kind, period, t = "neutral", None, None
+            elif osc:
+                kind = ("unstable" if lam.real > 0 else "stable") + " oscillatory"
+                period, t = 2 * math.pi / abs(lam.imag), (math.log(2) / abs(lam.real) if lam.real else None)
+            else:
+                kind = "unstable real" if lam.real > 0 else "subsidence"
+                period, t = None, math.log(2) / abs(lam.real)
+            out.append(Mode(lam, kind, period, t, names))
+        return out
+
+    def report(self) -> str:
+        T = self.period
+        lines = [f"linear hover model about the trim (from the one-wingbeat map, T = {T * 1e3:.2f} ms)",
+                 "eigenvalue (1/s), kind, period, doubling time or half-life (also in wingbeats), dominant states"]
+        for title, group in (("longitudinal (x, z, vx, vz, pitch, q)", LONGITUDINAL),
+                             ("lateral (y, vy, roll, yaw, p, r)", LATERAL)):
+            lines.append(title + ":")
+            for m in self.modes(group):
+                beats = []
+                if m.period_s:
+                    beats.append(f"period {m.period_s / T:.0f}")
+                if m.time_s:
+                    beats.append(f"{'doubling' if m.eigenvalue.real > 0 else 'half-life'} {m.time_s / T:.1f}")
+                lines.append("  " + m.describe() + (f"  (beats: {', '.join(beats)})" if beats else ""))
+        lines.append("insect hover for comparison (data.md section 5, Sun & Xiong 2005, bumblebee, T = 6.4 ms): "
+                     "longitudinal unstable oscillatory, period 0.32 s (50 beats), doubling 0.1 s (16 beats); "
+                     "subsidence, half-life 0.024 s (3.8 beats) and 0.37 s (58 beats)")
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict:
+        return {"states": list(STATES), "state_units": list(STATE_UNITS), "inputs": list(INPUTS),
+                "input_units": list(INPUT_UNITS), "A": self.A.tolist(), "B": self.B.tolist(),
+                "period_s": self.period,
+                "modes": {name: [{"eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag], "kind": m.kind,
+                                  "period_s": m.period_s, "time_s": m.time_s, "states": list(m.states)}
+                                 for m in self.modes(group)]
+                          for name, group in (("longitudinal", LONGITUDINAL), ("lateral", LATERAL))}}
+
+
+def _attitude(R_trim: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Rotation vector of R relative to R_trim, body axes, rad."""
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, (R_trim.T @ R).ravel())
+    v = np.zeros(3)
+    mujoco.mju_quat2Vel(v, q, 1.0)
+    return v
+
+
+def _state(vehicle: Hummingbird, R_trim: np.ndarray) -> np.ndarray:
+    m, d = vehicle.model, vehicle.data
+    mujoco.mj_forward(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    b = vehicle.torso
+    R = d.xmat[b].reshape(3, 3)
+    return np.concatenate([d.subtree_com[b], d.subtree_linvel[b], _attitude(R_trim, R), d.qvel[3:6]])
+
+
+def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndarray, beats: int, settle: int):
+    """Start at the trim pose offset by ``dx``, flap ``settle`` beats with the body held, release at a stroke
+    reversal, fly ``beats`` free; return the measured state at release and at the end."""
+    m, d = vehicle.model, vehicle.data
+    R_trim = np.zeros(9)
+    q_trim = np.zeros(4)
+    mujoco.mju_euler2Quat(q_trim, np.array([0.0, trim.body_pitch, 0.0]), "XYZ")
+    mujoco.mju_quat2Mat(R_trim, q_trim)
+    R_trim = R_trim.reshape(3, 3)
+    vehicle.reset(command, position=(0.0, 0.0, 0.3), rpy=(0.0, trim.body_pitch, 0.0))
+    # the attitude offset: a rotation vector in body axes about the trim attitude
+    q_off = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q_off, dx[6:9] / (np.linalg.norm(dx[6:9]) or 1.0), float(np.linalg.norm(dx[6:9])))
+    q = np.zeros(4)
+    mujoco.mju_mulQuat(q, q_trim, q_off)
+    d.qpos[:3] = np.array([0.0, 0.0, 0.3]) + dx[:3]
+    d.qpos[3:7] = q
+    mujoco.mj_forward(m, d)
+    hold = d.qpos[:7].copy()
+    h = m.opt.timestep
+    for _ in range(int(round(settle / command.frequency / h))):
+        vehicle.step()
+        d.qpos[:7], d.qvel[:6] = hold, 0.0
+    d.qvel[:3] = dx[3:6]
+    d.qvel[3:6] = dx[9:12]
+    mujoco.mj_forward(m, d)
+    x0 = _state(vehicle, R_trim)
+    for _ in range(int(round(beats / command.frequency / h))):
+        vehicle.step()
+    return x0, _state(vehicle, R_trim)
+
+
+def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 1, progress=None) -> LinearModel:
+    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + 4) runs."""
+    if beats < 1 or settle < 0:
+        raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
+    n, k = len(STATES), len(INPUTS)
+    X0p, X0m, XTp, XTm = (np.zeros((n, n)) for _ in range(4))
+    for j, step in enumerate(STATE_STEPS):
+        if progress:
+            progress(f"linearise: state {STATES[j]} +-{step:g} {STATE_UNITS[j]}")
+        for sign, X0, XT in ((1, X0p, XTp), (-1, X0m, XTm)):
+            dx = np.zeros(n)
+            dx[j] = sign * step
+            X0[:, j], XT[:, j] = _fly(vehicle, trim, trim.command, dx, beats, settle)
+    Phi = (XTp - XTm) @ np.linalg.inv(X0p - X0m)  # from the measured starts: exact for any start offsets
+    Gamma = np.zeros((n, k))
+    ref0, refT = _fly(vehicle, trim, trim.command, np.zeros(n), beats, settle)
+    for j, (name, step) in enumerate(zip(INPUTS, INPUT_STEPS)):
+        if progress:
+            progress(f"linearise: input {name} +-{step:g} {INPUT_UNITS[j]}")
+        runs = []
+        for sign in (1, -1):
+            cmd = trim.command.changed(**{name: sign * step})
+            runs.append(_fly(vehicle, trim, cmd, np.zeros(n), beats, settle))
+        (x0p, xTp), (x0m, xTm) = runs
+        # remove the part due to any difference in the measured starts
+        Gamma[:, j] = ((xTp - xTm) - Phi @ (x0p - x0m)) / (2 * step)
+    T = beats / trim.command.frequency
+    M = np.eye(n + k)
+    M[:n, :n], M[:n, n:] = Phi, Gamma
+    L = logm(M) / T
+    return LinearModel(A=L[:n, :n], B=L[:n, n:], Phi=Phi, Gamma=Gamma, period=T, trim=trim)
+
+
+# ---- LQR -----------------------------------------------------------------------------------------------
+def lqr(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, *, tol: float = 1e-12,
+        max_iter: int = 100000) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete LQR: the gain ``K`` (``u = -K x``) and the Riccati solution ``P``, by iterating the Riccati map."""
+    P = Q.copy()
+    for _ in range(max_iter):
+        BtP = Bd.T @ P
+        K = np.linalg.solve(R + BtP @ Bd, BtP @ Ad)
+        P_new = Q + Ad.T @ P @ (Ad - Bd @ K)
+        P_new = 0.5 * (P_new + P_new.T)
+        if float(np.max(np.abs(P_new - P))) <= tol * max(1.0, float(np.max(np.abs(P_new)))):
+            P = P_new
+            break
+        P = P_new
+    else:
+        raise ValueError("lqr: the Riccati iteration did not converge (is the model stabilisable?)")
+    BtP = Bd.T @ P
+    return np.linalg.solve(R + BtP @ Bd, BtP @ Ad), P
+
+
+@dataclasses.dataclass(frozen=True)
+class LQRWeights:
+    """Bryson's rule: the largest acceptable deviation of each state group and input (SI units).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Controller rate, Hz (the model is discretised at it).
+    position_m, velocity_m_s, angle_rad, rate_rad_s : float
+        Acceptable position (m), velocity (m/s), attitude (rad) and body-rate (rad/s) deviations.
+    yaw_rad : float
+        Acceptable yaw deviation, rad.
+    integral_m_s : float
+        Acceptable integral of the position error, m s (integral action: removes a steady offset that a
+        trim error or a steady wind would leave).
+    input_fraction : float
+        Acceptable input deviation as a fraction of each input's range (LIMITS).
+    error_limit_m : float
+        The position error the controller acts on is clipped to +- this per axis, m (a large setpoint
+        change becomes a steady approach instead of saturating the wingbeat inputs).
+    """
+
+    rate_hz: float = 68.0
+    position_m: float = 0.03
+    velocity_m_s: float = 0.1
+    angle_rad: float = 0.1
+    rate_rad_s: float = 2.0
+    yaw_rad: float = 0.2
+    integral_m_s: float = 0.01
+    input_fraction: float = 0.05
+    error_limit_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"LQR weight {f.name} must be a positive number, got {v!r}")
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        from .wingbeat import LIMITS
+
+        dev = np.array([self.position_m] * 3 + [self.velocity_m_s] * 3 + [self.angle_rad] * 2 + [self.yaw_rad]
+                       + [self.rate_rad_s] * 3 + [self.integral_m_s] * 3)  # the last three: LQI integrals
+        span = np.array([LIMITS[n][1] - LIMITS[n][0] for n in INPUTS])
+        return np.diag(1.0 / dev ** 2), np.diag(1.0 / (self.input_fraction * span) ** 2)
+
+
+class LQRHover:
+    """A hover controller ``u = -K x`` from an LQR design on a :class:`LinearModel` (the controller interface).
+
+    The state comes from the sensors' reading: position and its finite-difference velocity, attitude relative to
+    the trim attitude at the setpoint's yaw, body rates from the gyro; three more states integrate the position
+    error (LQI).  The IMU's position stands in for the centre of mass (0.4 mm apart on the hummingbird).
+    """
+
+    def __init__(self, model: LinearModel, weights: LQRWeights | None = None):
+        self.model = model
+        self.weights = weights or LQRWeights()
+        self.rate_hz = self.weights.rate_hz
+        Q, R = self.weights.matrices()
+        dt = 1.0 / self.rate_hz
+        Ad, Bd = model.discrete(dt)
+        n, m = Bd.shape
+        # augmented with the integral of the position error: xi_{k+1} = xi_k + dt p_k
+        Aa = np.zeros((n + 3, n + 3))
+        Aa[:n, :n], Aa[n:, :3], Aa[n:, n:] = Ad, dt * np.eye(3), np.eye(3)
+        Ba = np.zeros((n + 3, m))
+        Ba[:n] = Bd
+        self.K, self.P = lqr(Aa, Ba, Q, R)
+        self.closed_loop_eigenvalues = np.log(np.linalg.eigvals(Aa - Ba @ self.K).astype(complex)) * self.rate_hz
+        self._xi = np.zeros(3)
+
+    def reset(self, trim: Trim, setpoint) -> None:
+        self.trim = trim
+        self.last = {}
+        self._xi = np.zeros(3)
+
+    def update(self, reading, setpoint):
+        cy, sy = math.cos(setpoint.yaw), math.sin(setpoint.yaw)
+        Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        cp, sp = math.cos(self.trim.body_pitch), math.sin(self.trim.body_pitch)
+        R_ref = Rz @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        lim = self.weights.error_limit_m
+        e_p = np.clip(Rz.T @ (reading.position - np.asarray(setpoint.position, dtype=float)), -lim, lim)
+        e_v = Rz.T @ reading.velocity
+        x = np.concatenate([e_p, e_v, _attitude(R_ref, reading.rotation), reading.gyro, self._xi])
+        u = -self.K @ x
+        self._xi = self._xi + e_p / self.rate_hz
+        self.last = {"state": x, "input": u}
+        return self.trim.command.changed(**dict(zip(INPUTS, u)))

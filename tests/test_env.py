@@ -1,0 +1,105 @@
+"""The dm_control hover task: specs, determinism, a random rollout without warnings, the trim keeps it aloft."""
+
+import math
+
+import numpy as np
+import pytest
+
+fenv = pytest.importorskip("flapsim.hover.env")
+
+FIXED = fenv.TaskOptions(start_position_m=0.0, start_angle_deg=0.0, start_velocity=0.0)
+
+
+def test_reset_and_step_follow_the_specs():
+    env = fenv.hover_env(seed=1, time_limit=0.2)
+    spec = env.action_spec()
+    lo, hi = np.array(spec.minimum), np.array(spec.maximum)
+    from flapsim.hover.wingbeat import LIMITS
+
+    assert spec.shape == (6,) and spec.name.split("\t") == list(LIMITS)
+    np.testing.assert_array_equal(lo, [LIMITS[n][0] for n in LIMITS])
+    np.testing.assert_array_equal(hi, [LIMITS[n][1] for n in LIMITS])
+    obs_spec = env.observation_spec()
+    assert set(obs_spec) == {"gyro", "accelerometer", "position", "orientation", "setpoint", "previous_action"}
+    ts = env.reset()
+    assert ts.first()
+    for name, s in obs_spec.items():
+        s.validate(ts.observation[name])
+    np.testing.assert_allclose(np.linalg.norm(ts.observation["orientation"]), 1.0, atol=1e-9)
+    spec.validate(env.task.trim_action)
+    ts = env.step(env.task.trim_action)
+    assert ts.mid() and isinstance(ts.reward, float) and ts.discount == 1.0
+    assert -0.1 < ts.reward <= 1.0
+    np.testing.assert_allclose(ts.observation["previous_action"], env.task.trim_action)
+    # the episode ends at the time limit: 0.2 s = 14 control steps of 14.7 ms
+    steps = 1
+    while not ts.last():
+        ts = env.step(env.task.trim_action)
+        steps += 1
+    assert steps == math.ceil(0.2 / env.control_timestep() - 1e-9)
+    with pytest.raises(ValueError, match="action must be 6 finite numbers"):
+        env.reset()
+        env.step(np.zeros(5))
+
+
+def _rollout(seed, n, actions_seed=7):
+    env = fenv.hover_env(seed=seed, options=fenv.TaskOptions(max_wind=0.5), time_limit=5.0)
+    spec = env.action_spec()
+    rng = np.random.default_rng(actions_seed)
+    ts = env.reset()
+    out = [np.concatenate([ts.observation[k] for k in sorted(ts.observation)])]
+    rewards = []
+    for _ in range(n):
+        a = env.task.trim_action + rng.normal(0.0, 0.05, 6) * (spec.maximum - spec.minimum)
+        ts = env.step(np.clip(a, spec.minimum, spec.maximum))
+        out.append(np.concatenate([ts.observation[k] for k in sorted(ts.observation)]))
+        rewards.append(ts.reward)
+        if ts.last():
+            break
+    return env, np.array(out), np.array(rewards)
+
+
+def test_the_same_seed_gives_the_same_episode_and_another_seed_another():
+    _, a, ra = _rollout(3, 12)
+    _, b, rb = _rollout(3, 12)
+    _, c, _ = _rollout(4, 12)
+    np.testing.assert_array_equal(a, b)  # bit for bit
+    np.testing.assert_array_equal(ra, rb)
+    assert not np.array_equal(a[0], c[0])  # the start (and the wind) are drawn from the seed
+
+
+def test_a_random_action_rollout_runs_without_mujoco_warnings_and_recompiles_safely():
+    env, obs, _ = _rollout(5, 25, actions_seed=11)
+    assert np.all(np.isfinite(obs))
+    assert not any(w.number for w in env.physics.data.ptr.warning)
+    first_model = env.physics.model.ptr._address
+    ts = env.reset()  # composer recompiles: servos and aerodynamics rebind
+    ts = env.step(env.task.trim_action)
+    assert np.all(np.isfinite(ts.observation["position"]))
+    assert env.task._hook.aero.steps > 0
+    assert env.physics.model.opt.density == 0.0  # MuJoCo's own fluid model stays off
+    assert isinstance(first_model, int)
+
+
+def test_the_trimmed_wingbeat_held_constant_keeps_the_vehicle_aloft_for_the_first_wingbeats():
+    env = fenv.hover_env(seed=0, options=FIXED)
+    ts = env.reset()
+    z0 = float(ts.observation["position"][2])
+    beats = 0.0
+    while beats < 6:  # six wingbeats, open loop (hover is unstable, so not much longer)
+        ts = env.step(env.task.trim_action)
+        beats = env.physics.data.time * env.task.trim.command.frequency
+        assert not ts.last()
+    t = env.physics.data.time
+    free_fall = 0.5 * 9.81 * t * t  # 15 cm: what it would have dropped without the aerodynamics' thrust
+    assert abs(float(ts.observation["position"][2]) - z0) < 0.1 * free_fall
+    assert ts.reward > 0.5
+
+
+def test_bad_task_options_are_rejected_by_name():
+    with pytest.raises(ValueError, match="TaskOptions.box_m"):
+        fenv.TaskOptions(box_m=0.0)
+    with pytest.raises(ValueError, match="TaskOptions.setpoint"):
+        fenv.TaskOptions(setpoint=(0.0, 0.3))
+    with pytest.raises(ValueError, match="TaskOptions.max_wind"):
+        fenv.TaskOptions(max_wind=float("nan"))

@@ -1,0 +1,120 @@
+"""Linear hover models from full simulations, matrix functions, LQR: against independent references."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flapsim.aero import AeroConfig
+from flapsim.hover import linear
+from flapsim.hover.sim import linear_for
+from flapsim.hover.vehicle import Hummingbird
+
+scipy_linalg = pytest.importorskip("scipy.linalg")
+
+
+def test_expm_and_logm_match_scipy_and_invert_each_other():
+    rng = np.random.default_rng(0)
+    for scale in (0.05, 0.5, 3.0):
+        M = rng.normal(0.0, scale, (7, 7))
+        np.testing.assert_allclose(linear.expm(M), scipy_linalg.expm(M), rtol=1e-11, atol=1e-12)
+        E = scipy_linalg.expm(M * 0.3)
+        np.testing.assert_allclose(linear.logm(E), scipy_linalg.logm(E).real, rtol=1e-8, atol=1e-10)
+    with pytest.raises(ValueError, match="negative real axis"):
+        linear.logm(np.diag([1.0, -0.5]))
+
+
+def test_lqr_matches_scipy_riccati():
+    rng = np.random.default_rng(1)
+    A = np.eye(5) + rng.normal(0, 0.1, (5, 5))
+    B = rng.normal(0, 1.0, (5, 2))
+    Q, R = np.diag(rng.uniform(0.5, 2, 5)), np.diag([1.0, 3.0])
+    K, P = linear.lqr(A, B, Q, R)
+    P_ref = scipy_linalg.solve_discrete_are(A, B, Q, R)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-9)
+    assert np.all(np.abs(np.linalg.eigvals(A - B @ K)) < 1)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return linear_for("actuated", AeroConfig())
+
+
+def test_hover_model_is_symmetric_and_its_kinematic_rows_are_right(model):
+    A, B = model.A, model.B
+    lon = [linear.STATES.index(s) for s in linear.LONGITUDINAL]
+    lat = [linear.STATES.index(s) for s in linear.LATERAL]
+    # left-right symmetry: no coupling between the longitudinal and lateral motions
+    assert np.max(np.abs(A[np.ix_(lon, lat)])) < 1e-6 * np.max(np.abs(A))
+    assert np.max(np.abs(A[np.ix_(lat, lon)])) < 1e-6 * np.max(np.abs(A))
+    u_lon = [0, 2]  # amplitude, bias
+    u_lat = [1, 3]  # differential, split cycle
+    assert np.max(np.abs(B[np.ix_(lon, u_lat)])) < 1e-6 * np.max(np.abs(B))
+    assert np.max(np.abs(B[np.ix_(lat, u_lon)])) < 1e-6 * np.max(np.abs(B))
+    # position is the integral of velocity (the cycle average of the same thing)
+    for p, v in (("x", "vx"), ("y", "vy"), ("z", "vz")):
+        assert A[linear.STATES.index(p), linear.STATES.index(v)] == pytest.approx(1.0, abs=0.03)
+    # nothing depends on where the vehicle is (no ground effect, uniform air): zero position columns
+    assert np.max(np.abs(A[:, :3])) < 1e-6 * np.max(np.abs(A))
+    # tilting the mean thrust (= weight) by a small pitch angle accelerates at ~g per rad
+    assert A[linear.STATES.index("vx"), linear.STATES.index("pitch")] == pytest.approx(9.81, rel=0.06)
+    assert A[linear.STATES.index("vy"), linear.STATES.index("roll")] == pytest.approx(-9.81, rel=0.06)
+
+
+def test_thrust_derivative_matches_the_trims_held_body_measurement(model):
+    tr = model.trim
+    dFz_dA = tr.derivatives[0, 0]  # N/rad, body held (trim.solve)
+    mass = Hummingbird().mass
+    assert model.B[linear.STATES.index("vz"), 0] == pytest.approx(dFz_dA / mass, rel=0.1)
+
+
+def test_linear_model_predicts_the_full_simulation_over_six_wingbeats(model):
+    tr = model.trim
+    v = Hummingbird()
+    T = 6 / tr.command.frequency
+    for j, amp, watch in ((linear.STATES.index("roll"), 0.02, ("y", "vy", "roll", "p")),
+                          (linear.STATES.index("vx"), 0.05, ("x", "vx"))):
+        dx = np.zeros(12)
+        dx[j] = amp
+        x0, xT = linear._fly(v, tr, tr.command, dx, 6, 1)
+        r0, rT = linear._fly(v, tr, tr.command, np.zeros(12), 6, 1)
+        pred = linear.expm(model.A * T) @ (x0 - r0)
+        for name in watch:
+            k = linear.STATES.index(name)
+            assert (xT - rT)[k] == pytest.approx(pred[k], rel=0.2), name
+
+
+def test_modes_are_those_of_insect_hover_qualitatively(model):
+    lon = model.modes(linear.LONGITUDINAL)
+    kinds = [m.kind for m in lon]
+    # data.md section 5: an unstable oscillatory longitudinal mode and two subsidence modes (and neutral position)
+    assert kinds.count("unstable oscillatory") == 1
+    assert kinds.count("subsidence") == 2
+    osc = next(m for m in lon if m.kind == "unstable oscillatory")
+    assert {"x", "vx"} & set(osc.states)
+    text = model.report()
+    assert "longitudinal" in text and "lateral" in text and "Sun & Xiong" in text
+
+
+def test_lqr_controller_stabilises_the_linear_model_and_rejects_bad_weights(model):
+    c = linear.LQRHover(model)
+    assert np.all(c.closed_loop_eigenvalues.real < 0)
+    assert c.K.shape == (4, 15)
+    with pytest.raises(ValueError, match="LQR weight position_m"):
+        linear.LQRWeights(position_m=0.0)
+    assert math.isclose(c.rate_hz, 68.0)
+
+
+@pytest.mark.slow
+def test_lqr_recovers_from_tilt_and_push_like_the_cascaded_controller():
+    import dataclasses
+
+    from flapsim import scenario
+    from flapsim.hover import sim
+
+    for name in ("tilt", "push"):
+        sc = dataclasses.replace(scenario.load(name), controller_kind="lqr")
+        s = sim.run(sc).summary
+        assert s["controller"] == "LQRHover"
+        assert s["position_max_m"] < 0.05 and s["settle_s"] < 1.5, (name, s)
+        assert s["min_joint_limit_margin_rad"] > 0, name
