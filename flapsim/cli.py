@@ -208,12 +208,21 @@ def cmd_modes(args) -> int:
     from .hover import sim
 
     say = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    lm = sim.linear_for(args.variant, AeroConfig(), progress=say)
+    if args.beats < 1:
+        print("flapsim modes: --beats must be an integer >= 1", file=sys.stderr)
+        return 2
+    lm = sim.linear_for(args.variant, AeroConfig(), progress=say, beats=args.beats)
     if args.json:
         print(json.dumps({"variant": args.variant, "trim": lm.trim.as_dict(), **lm.as_dict()}, indent=2))
         return 0
     print(lm.report())
     return 0
+
+
+def cmd_tune(args) -> int:
+    from .tune import main as tune_main
+
+    return tune_main(args)
 
 
 def cmd_bench(args) -> int:
@@ -253,8 +262,25 @@ def main(argv=None) -> int:
     h.set_defaults(func=cmd_hover)
     mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes")
     mo.add_argument("--variant", choices=["actuated", "passive"], default="actuated")
+    mo.add_argument("--beats", type=int, default=1, help="wingbeats per identification run (default 1)")
     mo.add_argument("--json", action="store_true", help="print A, B (with units), the modes and the trim as JSON")
     mo.set_defaults(func=cmd_modes)
+    t = sub.add_parser("tune", help="search hover-controller gains over disturbance cases, in parallel")
+    t.add_argument("--cases", default="tilt:0,tilt:1,push:0,push:1",
+                   help="SCENARIO:SEED,... (the seed draws the disturbance's direction and the sensor noise)")
+    t.add_argument("--controller", choices=["cascaded", "lqr"], default="cascaded", help="which gains to tune")
+    t.add_argument("--start", default=None, help="starting gains NAME=VALUE,... (default: the defaults)")
+    t.add_argument("--generations", type=int, default=4)
+    t.add_argument("--population", type=int, default=8, help="candidates per generation")
+    t.add_argument("--seconds", type=float, default=1.5, help="simulated seconds per rollout")
+    t.add_argument("--seed", type=int, default=0, help="seed of the search")
+    t.add_argument("--effort-weight", type=float, default=1.0, help="weight of the command effort in the cost")
+    t.add_argument("--workers", type=int, default=2, help="local processes (or CPUs of a local Ray instance)")
+    t.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the rollouts on a Ray cluster at ADDRESS ('local': start one on loopback)")
+    t.add_argument("--out", default="out/tuned.toml", help="write the best gains as a scenario file here")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=cmd_tune)
     b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side")
     b.add_argument("--repeats", type=int, default=9, help="interleaved repetitions, medians reported (default 9)")
     b.add_argument("--steps", type=int, default=2000, help="timed steps per case and repetition (default 2000)")

@@ -150,8 +150,8 @@ class LinearModel:
         return E[:n, :n], E[:n, n:]
 
     def modes(self, states=None) -> list[Mode]:
-        """The eigenvalues of A (or of its block over ``states``), fastest-growing first, each with the states
-        that dominate its eigenvector (after scaling each state by a typical excursion: 1 cm, 0.1 m/s, 0.1 rad,
+        """The eigenvalues of A (or of its block over ``states``), fastest-growing first
+        (|lambda| < 0.05 1/s is "neutral"), each with the states that dominate its eigenvector (after scaling each state by a typical excursion: 1 cm, 0.1 m/s, 0.1 rad,
         1 rad/s, so that metres and radians weigh alike).  One entry per complex-conjugate pair."""
         idx = [STATES.index(s) for s in (states or STATES)]
         scale = np.array([0.01] * 3 + [0.1] * 3 + [0.1] * 3 + [1.0] * 3)[idx]
@@ -165,7 +165,7 @@ class LinearModel:
             v = np.abs(V[:, i]) / scale
             v = v / (v.max() or 1.0)
             names = tuple(STATES[idx[j]] for j in np.argsort(-v) if v[j] > 0.3)[:4]
-            if abs(lam) < 1e-2:
+            if abs(lam) < 0.05:  # slower than a 14 s doubling or half-life: neutral for hover
                 kind, period, t = "neutral", None, None
             elif osc:
                 kind = ("unstable" if lam.real > 0 else "stable") + " oscillatory"

@@ -29,14 +29,14 @@ def trim_for(variant: str, config: AeroConfig, progress=None):
     return _TRIMS[key]
 
 
-def linear_for(variant: str, config: AeroConfig, progress=None):
-    """The linear hover model of ``variant`` about its trim (identified once per process)."""
+def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1):
+    """The linear hover model of ``variant`` about its trim, from ``beats``-wingbeat runs (once per process)."""
     from . import linear
 
-    key = (variant, config)
+    key = (variant, config, beats)
     if key not in _LINEAR:
         _LINEAR[key] = linear.linearise(Hummingbird(variant, config=config), trim_for(variant, config, progress),
-                                        progress=progress)
+                                        beats=beats, progress=progress)
     return _LINEAR[key]
 
 

@@ -1,0 +1,340 @@
+"""``flapsim tune``: search hover-controller gains that minimise a cost over disturbance cases.
+
+A *case* is a scenario name and a seed (``push:3``): the seed draws the
+disturbance's direction and size around the scenario's own (tilt axis and
+angle, push direction) and the sensor noise, so that gains are not tuned to
+one lucky disturbance.  One *rollout* flies one case with one candidate's
+gains for ``seconds`` and scores it:
+
+    J = (position error RMS / 2 cm)^2 + (max tilt / 20 deg)^2 + effort_weight * effort
+
+where ``effort`` is the mean over control updates of the squared wingbeat
+command change from the trim, each input scaled by its range; a run that
+crashes, diverges or leaves a 0.5 m box scores ``1000 + 100 (1 - fraction of
+the run flown)``.  A candidate's cost is the mean over the cases.
+
+The search is a seeded cross-entropy method in the logarithm of the gains:
+each generation draws ``population`` candidates around the current mean
+(the first generation's first candidate is the starting gains: the cost
+*before*), keeps the best quarter, and moves the mean and spread to them.
+Rollouts are independent and run in parallel: on local processes (default)
+or on a Ray cluster; each rollout is deterministic, results are gathered in
+order, so the same seeds give the same result bit for bit on either backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Case", "TUNABLE", "rollout", "tune", "LocalBackend", "RayBackend", "parse_cases", "write_scenario"]
+
+#: Gains searched, per controller kind: (name, lower bound, upper bound) in the gains' own units.
+TUNABLE = {
+    "cascaded": (("position_hz", 0.1, 5.0), ("position_damping", 0.3, 3.0), ("position_integral_hz", 0.01, 1.0),
+                 ("altitude_hz", 0.2, 6.0), ("attitude_hz", 0.5, 15.0), ("attitude_damping", 0.3, 3.0)),
+    "lqr": (("position_m", 0.003, 0.3), ("velocity_m_s", 0.01, 1.0), ("angle_rad", 0.01, 1.0),
+            ("rate_rad_s", 0.1, 20.0), ("integral_m_s", 0.001, 0.2), ("input_fraction", 0.005, 0.5)),
+}
+SCENARIOS = ("tilt", "push", "gust", "step", "hover")
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One disturbance case: a scenario (name or path) and a seed."""
+
+    scenario: str
+    seed: int = 0
+
+    def __str__(self) -> str:
+        return f"{self.scenario}:{self.seed}"
+
+
+def parse_cases(text: str) -> list[Case]:
+    """``"tilt:0,push:1"`` -> cases; raises ``ValueError`` naming a bad entry."""
+    out = []
+    for item in (t.strip() for t in text.split(",")):
+        if not item:
+            continue
+        name, _, seed = item.partition(":")
+        if not name:
+            raise ValueError(f"case {item!r}: expected SCENARIO or SCENARIO:SEED")
+        try:
+            s = int(seed) if seed else 0
+        except ValueError:
+            raise ValueError(f"case {item!r}: the seed must be an integer >= 0") from None
+        if s < 0:
+            raise ValueError(f"case {item!r}: the seed must be an integer >= 0")
+        out.append(Case(name, s))
+    if not out:
+        raise ValueError("no cases given")
+    return out
+
+
+def _case_scenario(case: Case):
+    """The scenario of a case: the file's, with the disturbance and the sensor noise drawn from the seed."""
+    from . import scenario as scenario_mod
+
+    sc = scenario_mod.load(case.scenario)
+    rng = np.random.default_rng(case.seed)
+    changes = {"seed": case.seed, "position_noise_m": max(sc.position_noise_m, 0.001),
+               "gyro_noise_rad_s": max(sc.gyro_noise_rad_s, 0.02)}
+    if case.seed:
+        tilt = float(np.linalg.norm(sc.start_rpy_deg[:2]))
+        if tilt > 0:  # the same tilt magnitude (+-25 %) about a random horizontal axis
+            a, k = rng.uniform(0, 2 * math.pi), rng.uniform(0.75, 1.25)
+            changes["start_rpy_deg"] = (tilt * k * math.cos(a), tilt * k * math.sin(a), sc.start_rpy_deg[2])
+        events = []
+        for ev in sc.events:
+            ev = dict(ev)
+            if ev["kind"] == "push":  # the same speed in a random horizontal direction
+                v = np.asarray(ev["velocity"], dtype=float)
+                speed, a = float(np.linalg.norm(v[:2])), rng.uniform(0, 2 * math.pi)
+                ev["velocity"] = np.array([speed * math.cos(a), speed * math.sin(a), v[2]])
+            events.append(ev)
+        changes["events"] = tuple(events)
+    return dataclasses.replace(sc, **changes)
+
+
+def rollout(job: tuple) -> dict:
+    """Fly one case with one candidate's gains; return its cost terms.  ``job = (kind, gains, case, seconds,
+    effort_weight)``.  Top level and pure, so that process pools and Ray can ship it."""
+    kind, gains, case, seconds, effort_weight = job
+    from .hover import sim
+    from .hover.wingbeat import LIMITS
+
+    sc = _case_scenario(case)
+    sc = dataclasses.replace(sc, controller_kind=kind, **({"lqr": dict(gains)} if kind == "lqr"
+                                                           else {"gains": {**sc.gains, **dict(gains)}}))
+    try:
+        res = sim.run(sc, seconds=seconds)
+    except (FloatingPointError, ValueError) as exc:
+        return {"cost": 1100.0, "failed": str(exc)}
+    err = np.linalg.norm(res.position - res.setpoint, axis=1)
+    bad = np.flatnonzero((err > 0.5) | (res.tilt_deg > 90.0) | (res.position[:, 2] < 0.02))
+    if bad.size:
+        flown = bad[0] / max(len(err), 1)
+        return {"cost": 1000.0 + 100.0 * (1.0 - flown), "failed": f"left the box at t = {res.t[bad[0]]:.3f} s"}
+    span = np.array([hi - lo for lo, hi in LIMITS.values()])
+    t0 = np.array([res.summary["trim"][n] for n in LIMITS])
+    effort = float(np.mean(np.sum(((res.commands - t0) / span) ** 2, axis=1)))
+    rms = float(np.sqrt(np.mean(err ** 2)))
+    tilt = float(np.max(res.tilt_deg))
+    cost = (rms / 0.02) ** 2 + (tilt / 20.0) ** 2 + effort_weight * effort
+    return {"cost": cost, "position_rms_m": rms, "max_tilt_deg": tilt, "effort": effort}
+
+
+class LocalBackend:
+    """Rollouts on ``workers`` local processes (spawned: nothing shared; each keeps its trim cache)."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 2):
+        import concurrent.futures
+        import multiprocessing as mp
+
+        self.workers = max(1, int(workers))
+        self._pool = concurrent.futures.ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"))
+
+    def map(self, fn, jobs):
+        return list(self._pool.map(fn, jobs))
+
+    def close(self) -> None:
+        self._pool.shutdown()
+
+
+class RayBackend:
+    """Rollouts as Ray tasks.  ``address``: a cluster's (``ray://host:10001`` or ``host:6379``), or ``"local"``
+    to start a Ray instance on this machine's loopback with ``workers`` CPUs.  flapsim must be installed on
+    every node (the same version)."""
+
+    name = "ray"
+
+    def __init__(self, address: str = "local", workers: int = 2):
+        try:
+            import ray
+        except ImportError:
+            raise ImportError("the Ray backend needs Ray: pip install 'flapsim[cluster]'") from None
+        self._ray = ray
+        if not ray.is_initialized():
+            if address == "local":
+                ray.init(num_cpus=max(1, int(workers)), include_dashboard=False, _node_ip_address="127.0.0.1",
+                         log_to_driver=False, configure_logging=False)
+            else:
+                ray.init(address=address, log_to_driver=False)
+        self._remote = ray.remote(rollout)
+
+    def map(self, fn, jobs):
+        if fn is not rollout:
+            raise ValueError("RayBackend runs flapsim.tune.rollout only")
+        return self._ray.get([self._remote.remote(j) for j in jobs])
+
+    def close(self) -> None:
+        self._ray.shutdown()
+
+
+def _bounds(kind):
+    names = tuple(n for n, _, _ in TUNABLE[kind])
+    lo = np.log([lo for _, lo, _ in TUNABLE[kind]])
+    hi = np.log([hi for _, _, hi in TUNABLE[kind]])
+    return names, lo, hi
+
+
+def _defaults(kind) -> dict:
+    from .hover.control import HoverGains
+    from .hover.linear import LQRWeights
+
+    d = dataclasses.asdict(HoverGains() if kind == "cascaded" else LQRWeights())
+    return {n: float(d[n]) for n, _, _ in TUNABLE[kind]}
+
+
+def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generations: int = 4, population: int = 8,
+         seconds: float = 1.5, seed: int = 0, effort_weight: float = 1.0, backend=None, progress=None) -> dict:
+    """Run the search (see the module docstring); return the best gains, the costs before and after, the history."""
+    if kind not in TUNABLE:
+        raise ValueError(f"kind must be one of {sorted(TUNABLE)}, got {kind!r}")
+    for name, v in (("generations", generations), ("population", population)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+    if not (math.isfinite(seconds) and 0 < seconds <= 60):
+        raise ValueError(f"seconds must lie in (0, 60], got {seconds!r}")
+    cases = list(cases)
+    names, lo, hi = _bounds(kind)
+    x0 = _defaults(kind)
+    if start:
+        unknown = sorted(set(start) - set(names))
+        if unknown:
+            raise ValueError(f"unknown gain(s) {unknown} for the {kind} controller; tunable: {list(names)}")
+        x0.update({k: float(v) for k, v in start.items()})
+    mean = np.clip(np.log([x0[n] for n in names]), lo, hi)
+    std = np.full(len(names), 0.35)
+    rng = np.random.default_rng(seed)
+    own = backend is None
+    backend = backend or LocalBackend()
+    say = progress or (lambda msg: None)
+    history, best = [], None
+    n_elite = max(1, population // 4)
+    t_start = time.perf_counter()
+    try:
+        for g in range(generations):
+            cands = np.clip(mean + std * rng.standard_normal((population, len(names))), lo, hi)
+            if g == 0:
+                cands[0] = mean  # the starting gains: the cost before
+            gains = [dict(zip(names, np.exp(c).round(6).tolist(), strict=True)) for c in cands]
+            jobs = [(kind, tuple(gs.items()), case, seconds, effort_weight) for gs in gains for case in cases]
+            results = backend.map(rollout, jobs)
+            costs = np.array([np.mean([r["cost"] for r in results[i * len(cases):(i + 1) * len(cases)]])
+                              for i in range(population)])
+            order = np.argsort(costs, kind="stable")
+            if g == 0:
+                before = {"gains": gains[0], "cost": float(costs[0])}
+            if best is None or costs[order[0]] < best["cost"]:
+                best = {"gains": gains[order[0]], "cost": float(costs[order[0]]), "generation": g}
+            elite = np.log([[gains[i][n] for n in names] for i in order[:n_elite]])
+            mean = elite.mean(axis=0)
+            std = np.maximum(elite.std(axis=0), 0.05) if n_elite > 1 else std * 0.7
+            history.append({"generation": g, "best_cost": float(costs[order[0]]), "mean_cost": float(np.mean(costs)),
+                            "rollouts": len(jobs)})
+            say(f"tune: generation {g + 1}/{generations}: best {costs[order[0]]:.4f}, best so far {best['cost']:.4f}"
+                f" ({len(jobs)} rollouts, {time.perf_counter() - t_start:.0f} s)")
+    finally:
+        if own:
+            backend.close()
+    return {"kind": kind, "cases": [str(c) for c in cases], "seconds": seconds, "seed": seed,
+            "generations": generations, "population": population, "backend": backend.name,
+            "before": before, "best": best, "history": history, "wall_s": time.perf_counter() - t_start}
+
+
+# ---- scenario output ---------------------------------------------------------------------------------------
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(x.item() if hasattr(x, "item") else x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def write_scenario(path, base: str, result: dict) -> Path:
+    """A scenario file: the base scenario's table with the tuned gains as its controller; returns its path."""
+    import tomllib
+
+    from . import scenario as scenario_mod
+
+    src = Path(base) if Path(base).suffix else scenario_mod.SCENARIOS_DIR / f"{base}.toml"
+    data = tomllib.loads(src.read_text())
+    kind = result["kind"]
+    data["name"] = f"{data.get('name', src.stem)}_tuned"
+    data["description"] = (f"{data.get('description', '')} Gains from flapsim tune over {', '.join(result['cases'])} "
+                           f"(cost {result['before']['cost']:.4g} -> {result['best']['cost']:.4g}).").strip()
+    data["controller_kind"] = kind
+    table = "lqr" if kind == "lqr" else "controller"
+    data[table] = {**data.get(table, {}), **result["best"]["gains"]}
+    lines, tables, arrays = [], [], []
+    for k, v in data.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            arrays.append((k, v))
+        else:
+            lines.append(f"{k} = {_toml_value(v)}")
+    for k, v in tables:
+        lines += ["", f"[{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
+    for k, rows in arrays:
+        for row in rows:
+            lines += ["", f"[[{k}]]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in row.items()]
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("\n".join(lines) + "\n")
+    scenario_mod.load(out)  # what we wrote must load
+    return out
+
+
+def main(args) -> int:
+    import json
+
+    try:
+        cases = parse_cases(args.cases)
+    except ValueError as exc:
+        print(f"flapsim tune: {exc}", file=sys.stderr)
+        return 2
+    say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    start = {}
+    for item in (t.strip() for t in (args.start or "").split(",")):
+        if item:
+            k, _, v = item.partition("=")
+            try:
+                start[k.strip()] = float(v)
+            except ValueError:
+                print(f"flapsim tune: --start {item!r}: expected NAME=NUMBER", file=sys.stderr)
+                return 2
+    backend = RayBackend(args.ray, args.workers) if args.ray else LocalBackend(args.workers)
+    try:
+        r = tune(cases, kind=args.controller, start=start, generations=args.generations, population=args.population,
+                 seconds=args.seconds, seed=args.seed, effort_weight=args.effort_weight, backend=backend,
+                 progress=say)
+    except ValueError as exc:
+        print(f"flapsim tune: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        backend.close()
+    if args.out:
+        r["scenario_file"] = str(write_scenario(args.out, cases[0].scenario, r))
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    print(f"tuned the {r['kind']} controller over {', '.join(r['cases'])} ({r['seconds']:g} s each), "
+          f"{r['generations']} generations x {r['population']} candidates on {r['backend']}, {r['wall_s']:.0f} s")
+    print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
+    print("best gains: " + ", ".join(f"{k} = {v:g}" for k, v in r["best"]["gains"].items()))
+    if args.out:
+        print(f"saved as a scenario: {r['scenario_file']} (flapsim hover {r['scenario_file']})")
+    return 0

@@ -1,0 +1,62 @@
+"""flapsim tune: it lowers the cost on a small problem; local processes and Ray agree for the same seeds."""
+
+import tomllib
+
+import pytest
+
+from flapsim import scenario, tune
+
+SMALL = dict(cases=[tune.Case("tilt", 0)], kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.4, seed=3)
+
+
+def test_cases_parse_and_bad_ones_are_named():
+    assert tune.parse_cases("tilt:0, push:2,gust") == [tune.Case("tilt", 0), tune.Case("push", 2), tune.Case("gust", 0)]
+    with pytest.raises(ValueError, match="'push:x'"):
+        tune.parse_cases("tilt,push:x")
+    with pytest.raises(ValueError, match="no cases"):
+        tune.parse_cases(" , ")
+    with pytest.raises(ValueError, match="unknown gain"):
+        tune.tune([tune.Case("tilt")], start={"attitude_gain": 1.0}, backend=object())
+
+
+def test_a_seed_draws_a_different_disturbance_of_the_same_size():
+    import numpy as np
+
+    a, b = tune._case_scenario(tune.Case("push", 0)), tune._case_scenario(tune.Case("push", 5))
+    va, vb = a.events[0]["velocity"], b.events[0]["velocity"]
+    assert np.linalg.norm(va[:2]) == pytest.approx(np.linalg.norm(vb[:2]))
+    assert not np.allclose(va, vb)
+    assert b.seed == 5
+
+
+def test_the_tuner_lowers_the_cost_and_saves_a_scenario_that_loads(tmp_path):
+    backend = tune.LocalBackend(2)
+    try:
+        r = tune.tune(**SMALL, generations=2, population=4, backend=backend)
+    finally:
+        backend.close()
+    assert r["before"]["gains"]["attitude_hz"] == pytest.approx(1.5)
+    assert r["best"]["cost"] < r["before"]["cost"]
+    assert len(r["history"]) == 2 and r["history"][0]["rollouts"] == 4
+    out = tune.write_scenario(tmp_path / "tuned.toml", "tilt", r)
+    sc = scenario.load(out)
+    assert sc.gains["attitude_hz"] == pytest.approx(r["best"]["gains"]["attitude_hz"])
+    assert tomllib.loads(out.read_text())["controller_kind"] == "cascaded"
+    assert sc.start_rpy_deg == scenario.load("tilt").start_rpy_deg  # the rest of the base scenario is kept
+
+
+def test_local_and_ray_backends_give_the_same_result_for_the_same_seeds():
+    pytest.importorskip("ray")
+    local = tune.LocalBackend(2)
+    try:
+        a = tune.tune(**SMALL, generations=1, population=2, backend=local)
+    finally:
+        local.close()
+    ray_backend = tune.RayBackend("local", workers=2)  # a Ray instance on loopback
+    try:
+        b = tune.tune(**SMALL, generations=1, population=2, backend=ray_backend)
+    finally:
+        ray_backend.close()
+    assert b["backend"] == "ray" and a["backend"] == "local"
+    assert a["best"] == b["best"] and a["before"] == b["before"]  # bit for bit
+    assert a["history"] == b["history"]
