@@ -85,16 +85,17 @@ def cmd_robofly(args) -> int:
     for name, (comps, kf, _) in robofly.STAGES.items():
         _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
         runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=args.cycles,
-                                 timestep=args.timestep)
+                                 timestep=args.timestep, start_phase=args.start_phase)
     record = None
     if args.rrd:
         _progress(f"[flapsim robofly] recording the full model (1/2 KJ) to {args.rrd}", quiet)
         record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=args.cycles, timestep=args.timestep,
-                             rrd=args.rrd, rrd_every=args.rrd_every, rrd_strip_arrows=args.strip_arrows)
+                             start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every, rrd_strip_arrows=args.strip_arrows)
     fluid = None
     if args.compare == "mujoco-fluid":
         _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
-        fluid = robofly.run(mujoco_fluid=True, timing=args.timing, cycles=args.cycles, timestep=args.timestep)
+        fluid = robofly.run(mujoco_fluid=True, timing=args.timing, cycles=args.cycles, timestep=args.timestep,
+                            start_phase=args.start_phase)
     wall_all = time.perf_counter() - wall_all
     best = runs["+ added mass, 1/2 KJ"]
     out = Path(args.out)
@@ -242,6 +243,10 @@ def main(argv=None) -> int:
                    help="rotation timing of Sane & Dickinson 2001 (default: advanced, as the paper's data)")
     r.add_argument("--cycles", type=float, default=4.0, help="wingbeats to fly (default 4, the paper's 8 strokes)")
     r.add_argument("--timestep", type=float, default=None, help="MuJoCo timestep, s (default: the model's 6 ms)")
+    r.add_argument("--start-phase", type=float, default=0.0,
+                   help="cycle fraction at which the run starts, the wing moving on the pattern (default 0: at the "
+                        "rear reversal, at rest; 0.1: an impulsive start in translation, which the Wagner function "
+                        "suppresses in the first stroke)")
     r.add_argument("--compare", choices=["mujoco-fluid"], default=None,
                    help="also fly the wing with MuJoCo's built-in ellipsoid fluid model instead of flapsim")
     r.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
@@ -290,6 +295,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if getattr(args, "cycles", 1.0) <= 0 or not math.isfinite(getattr(args, "cycles", 1.0)):
         p.error("--cycles must be a positive number")
+    if not -1.0 <= getattr(args, "start_phase", 0.0) <= 1.0:
+        p.error("--start-phase must lie in [-1, 1] (cycles)")
     if getattr(args, "rrd_every", 1) < 1:
         p.error("--rrd-every must be an integer >= 1")
     if getattr(args, "timestep", None) is not None and not (args.timestep > 0):

@@ -100,3 +100,25 @@ def test_a_run_can_start_elsewhere_in_the_cycle():
     r = robofly.run(start_phase=-0.04, cycles=0.3)
     assert r.tracking_deg < 0.5  # the joints start on the pattern, angle and rate
     assert abs(r.lift[0]) > 0  # mid-flip: the impulsive start has a force to act on
+
+
+def _early_peaks(r, start_phase, strokes):
+    """Peak lift in the first quarter of each stroke (stroke k spans cycle phase [k/2, k/2 + 1/2))."""
+    ph = r.t * robofly.FREQUENCY_HZ + start_phase
+    return [float(r.lift[(ph >= k / 2) & (ph < k / 2 + 0.125)].max()) for k in range(strokes)]
+
+
+def test_an_impulsive_start_suppresses_the_first_strokes_peak_through_the_wagner_function():
+    """Paper Section 9 / Fig. 13: the first stroke's early peak is lower (the impulsive-start Wagner step);
+    later strokes restart the wake state at reversal with only the step change carried (Section 6.6)."""
+    wake = ("quasi_steady", "polhamus", "wagner")
+    started = robofly.run(components=wake, start_phase=0.1, cycles=1.4)  # moving at t = 0, in translation
+    first, second, third = _early_peaks(started, 0.1, 3)
+    assert first < 0.92 * second and abs(second - third) < 0.01 * second
+    # the same run without the primary wake has no such difference, and neither has a start at rest
+    qs = robofly.run(components=("quasi_steady", "polhamus"), start_phase=0.1, cycles=1.4)
+    a, b, _ = _early_peaks(qs, 0.1, 3)
+    assert abs(a - b) < 0.01 * b
+    rest = robofly.run(components=wake, cycles=1.4)
+    a, b, _ = _early_peaks(rest, 0.0, 3)
+    assert abs(a - b) < 0.01 * b
