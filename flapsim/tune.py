@@ -6,7 +6,7 @@ angle, push direction) and the sensor noise, so that gains are not tuned to
 one lucky disturbance.  One *rollout* flies one case with one candidate's
 gains for ``seconds`` and scores it:
 
-    J = (position error RMS / 2 cm)^2 + (max tilt / 20 deg)^2 + effort_weight * effort
+    J = (position error RMS / 2 cm)^2 + (tilt RMS / 10 deg)^2 + effort_weight * effort
 
 where ``effort`` is the mean over control updates of the squared wingbeat
 command change from the trim, each input scaled by its range; a run that
@@ -124,9 +124,10 @@ def rollout(job: tuple) -> dict:
     t0 = np.array([res.summary["trim"][n] for n in LIMITS])
     effort = float(np.mean(np.sum(((res.commands - t0) / span) ** 2, axis=1)))
     rms = float(np.sqrt(np.mean(err ** 2)))
-    tilt = float(np.max(res.tilt_deg))
-    cost = (rms / 0.02) ** 2 + (tilt / 20.0) ** 2 + effort_weight * effort
-    return {"cost": cost, "position_rms_m": rms, "max_tilt_deg": tilt, "effort": effort}
+    # RMS, not max: the max is the start's own tilt in a tilt case and would hide a sustained rocking
+    tilt = float(np.sqrt(np.mean(res.tilt_deg ** 2)))
+    cost = (rms / 0.02) ** 2 + (tilt / 10.0) ** 2 + effort_weight * effort
+    return {"cost": cost, "position_rms_m": rms, "tilt_rms_deg": tilt, "effort": effort}
 
 
 class LocalBackend:
