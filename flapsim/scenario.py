@@ -9,7 +9,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     seed = 0                      # sensor noise
     open_loop = false             # true: the trim command without feedback
     rrd_every = 10                # with --rrd: log every N-th step
-    hold_beats = 1                # wingbeats flapped with the body held before t = 0
+    hold_beats = 6                # wingbeats flapped with the body held before t = 0 (the wake fills)
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -135,7 +135,7 @@ class Scenario:
     seed: int = 0
     open_loop: bool = False
     rrd_every: int = 10
-    hold_beats: int = 1
+    hold_beats: int = 6
     start_position: tuple = (0.0, 0.0, 0.3)
     start_rpy_deg: tuple = (0.0, 0.0, 0.0)
     start_velocity: tuple = (0.0, 0.0, 0.0)

@@ -196,7 +196,7 @@ class HoverGains:
     altitude_damping: float = 1.0
     altitude_integral_hz: float = 0.2
     attitude_hz: float = 4.0
-    attitude_damping: float = 1.0
+    attitude_damping: float = 1.5
     yaw_hz: float = 2.0
     yaw_damping: float = 1.0
     max_tilt_deg: float = 25.0

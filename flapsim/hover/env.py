@@ -48,7 +48,7 @@ from ..aero import AeroConfig
 from ..coupling import DmControlHook
 from ..coupling.servos import JointServos
 from ..paths import model_path
-from .vehicle import KEYFRAME, SIDES, TORSO, VARIANTS
+from .vehicle import KEYFRAME, SIDES, TORSO, VARIANTS, release
 from .wingbeat import LIMITS, ModulatedWingbeat, WingbeatCommand
 
 __all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
@@ -78,7 +78,8 @@ class TaskOptions:
     floor_margin : float
         Lowest allowed centre-of-mass height, m.
     hold_beats : int
-        Wingbeats flapped with the body held before the episode starts.
+        Wingbeats flapped with the body held before the episode starts (6: the secondary wake fills, as in the
+        trim).
     """
 
     setpoint: tuple = (0.0, 0.0, 0.3)
@@ -92,7 +93,7 @@ class TaskOptions:
     effort_weight: float = 0.01
     box_m: float = 0.5
     floor_margin: float = 0.03
-    hold_beats: int = 1
+    hold_beats: int = 6
 
     def __post_init__(self) -> None:
         if len(self.setpoint) != 3 or not all(math.isfinite(float(v)) for v in self.setpoint):
@@ -234,8 +235,7 @@ class HoverTask(composer.Task):
             mujoco.mj_step(m, d)
             d.qpos[:7], d.qvel[:6] = hold_q, 0.0
         d.time = 0.0  # (removes the round-off of the summed steps, far below the coupling's time tolerance)
-        d.qvel[:3] = vel
-        mujoco.mj_forward(m, d)
+        release(m, d, velocity=vel)
         self._previous = self.trim_action.copy()
 
     def before_step(self, physics, action, random_state):

@@ -246,16 +246,14 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
     for _ in range(int(round(settle / command.frequency / h))):
         vehicle.step()
         d.qpos[:7], d.qvel[:6] = hold, 0.0
-    d.qvel[:3] = dx[3:6]
-    d.qvel[3:6] = dx[9:12]
-    mujoco.mj_forward(m, d)
+    vehicle.release(velocity=dx[3:6], angular_velocity=dx[9:12])
     x0 = _state(vehicle, R_trim)
     for _ in range(int(round(beats / command.frequency / h))):
         vehicle.step()
     return x0, _state(vehicle, R_trim)
 
 
-def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 1, progress=None) -> LinearModel:
+def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None) -> LinearModel:
     """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + 4) runs."""
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")

@@ -115,6 +115,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     for _ in range(int(round(sc.hold_beats / tr.command.frequency / h))):
         hb.step()
         d.qpos[:7], d.qvel[:6] = hold_q, hold_v
+    hb.release(velocity=hold_v[:3], angular_velocity=hold_v[3:])
     t0 = float(d.time)
     mujoco.mj_forward(m, d)
     n = int(round(sim_s / h))

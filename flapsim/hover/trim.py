@@ -71,11 +71,12 @@ class Trim:
 
 
 def mean_wrench(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: float = 0.0, beats: int = 2,
-                settle: int = 1, free: bool = True) -> np.ndarray:
+                settle: int = 6, free: bool = True) -> np.ndarray:
     """Mean net external force (N, world) and moment (N m, about the centre of mass) over ``beats`` wingbeats.
 
     The torso is held at its hover pose (rotated by ``body_pitch`` about y)
-    for ``settle`` wingbeats, so that the servos and the wake are past their
+    for ``settle`` wingbeats (default 6: the secondary wake then holds all its
+    10 remembered strokes, so the lift is that of the periodic wake), so that the servos and the wake are past their
     start, and released at a stroke reversal (where the wings are at rest
     relative to it, so a body at rest is consistent).  The vehicle then flies
     free, so that the torso's recoil under the wings' motion counts; the mean
@@ -97,6 +98,8 @@ def mean_wrench(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: f
         vehicle.step()
         d.qpos[:7] = hold_q
         d.qvel[:6] = 0.0
+    if free:
+        vehicle.release()  # zero total momentum, not a body at rest under flapping wings
 
     def momentum():
         mujoco.mj_forward(m, d)
@@ -136,22 +139,32 @@ def _with(cmd: WingbeatCommand, **changes) -> WingbeatCommand:
     return WingbeatCommand.saturated(**{**dataclasses.asdict(cmd), **changes})
 
 
-def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, tol_force: float = 2e-3,
-          max_iter: int = 8, progress=None) -> Trim:
+def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, settle: int = 6,
+          tol_force: float = 2e-3, max_iter: int = 8, progress=None) -> Trim:
     """Trim ``vehicle`` for hover (see the module docstring).
 
-    ``tol_force`` is the relative tolerance on the force residuals (of the
-    weight); the moment tolerance is that times the weight times 1 cm.
+    ``settle`` wingbeats with the body held precede every evaluation (6: the
+    secondary wake holds all its remembered strokes, so the trim is that of
+    the periodic wake; its lift is 15 % lower on the actuated vehicle and 2.3
+    times lower on the passive one than after one wingbeat).  With ``settle``
+    > 1 the trim is continued from the one-wingbeat trim, which Newton's method
+    reaches from far more starts.  ``tol_force`` is the relative tolerance on
+    the force residuals (of the weight); the moment tolerance is that times
+    the weight times 1 cm.
     """
     weight = vehicle.weight
     cmd = start or WingbeatCommand(amplitude=1.0)
     pitch = 0.0
     evals = 0
+    if settle > 1:
+        first = solve(vehicle, start=cmd, beats=beats, settle=1, tol_force=tol_force, max_iter=max_iter,
+                      progress=progress)
+        cmd, pitch, evals = first.command, first.body_pitch, first.evaluations
 
     def residual(c, p):
         nonlocal evals
         evals += 1
-        w = mean_wrench(vehicle, c, body_pitch=p, beats=beats)
+        w = mean_wrench(vehicle, c, body_pitch=p, beats=beats, settle=settle)
         if progress:
             progress(f"trim: amplitude {c.amplitude:.4f} rad, bias {c.bias:+.4f} rad, body pitch "
                      f"{math.degrees(p):+.2f} deg -> F_z {w[2]:+.5f} N, F_x {w[0]:+.5f} N, M_y {w[4]:+.3e} N m")
@@ -171,10 +184,17 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
             J[:, k] = (rk - r) / steps[k]
         dx = np.linalg.solve(J, -r)
         scale = min(1.0, 0.2 / max(np.max(np.abs(dx)), 1e-12))  # no step larger than 0.2 rad
-        x = x + scale * dx
-        cmd = _with(cmd, amplitude=float(x[0]), bias=float(x[1]))
-        x[0], x[1] = cmd.amplitude, cmd.bias
-        wrench, r = residual(cmd, float(x[2]))
+        # backtracking: accept the step only if the residual shrinks (the response is far from linear when
+        # the step is large, as for the passive hinge), else halve it, at most four times
+        for _ in range(5):
+            x_try = x + scale * dx
+            c_try = _with(cmd, amplitude=float(x_try[0]), bias=float(x_try[1]))
+            x_try[0], x_try[1] = c_try.amplitude, c_try.bias
+            w_try, r_try = residual(c_try, float(x_try[2]))
+            if np.linalg.norm(r_try) < np.linalg.norm(r):
+                break
+            scale *= 0.5
+        x, cmd, wrench, r = x_try, c_try, w_try, r_try
     if not np.all(np.abs(r) < 10 * tol_force):
         raise TrimError(
             f"no hover trim within the wingbeat limits after {max_iter} Newton steps: amplitude "
@@ -182,11 +202,12 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
             f"F_z {wrench[2]:+.4f} N, F_x {wrench[0]:+.4f} N, M_y {wrench[4]:+.2e} N m (weight {weight:.4f} N)")
     pitch = float(x[2])
     # control derivatives at trim, body held (without its response inside the window): one-sided differences
-    held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, free=False)
+    held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, settle=settle, free=False)
     evals += 1
     D = np.empty((4, 4))
     for k, (name, step) in enumerate(zip(INPUTS, (0.02, 0.04, 0.02, 0.02))):
         wk = mean_wrench(vehicle, _with(cmd, **{name: getattr(cmd, name) + step}), body_pitch=pitch, beats=beats,
+                         settle=settle,
                          free=False)
         evals += 1
         D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / step

@@ -17,7 +17,7 @@ from ..coupling.servos import JointServos
 from ..paths import model_path
 from .wingbeat import ModulatedWingbeat, WingbeatCommand
 
-__all__ = ["Hummingbird", "VARIANTS", "Measurement"]
+__all__ = ["Hummingbird", "VARIANTS", "Measurement", "release"]
 
 VARIANTS = {"actuated": "hummingbird/scene.xml", "passive": "hummingbird/scene_passive.xml"}
 SIDES = ("left", "right")
@@ -48,6 +48,27 @@ class Measurement:
     quaternion: np.ndarray
     gyro: np.ndarray
     accelerometer: np.ndarray
+
+
+def release(model: mujoco.MjModel, data: mujoco.MjData, velocity=(0.0, 0.0, 0.0),
+            angular_velocity=(0.0, 0.0, 0.0)) -> None:
+    """Free a floating body that was held while the wings flapped, momentum-consistently.
+
+    Holding the torso at rest while the wings move leaves the vehicle's total
+    momentum that of the wings alone (at a stroke reversal the flipping wings
+    carry a large pitch angular momentum); releasing it so would hand the body
+    that momentum.  Instead the free joint's velocity is set so that the
+    generalised momentum of the floating base, ``M[:6, :] qvel`` (the vehicle's
+    total linear and angular momentum), equals that of the whole vehicle moving
+    rigidly at ``velocity`` (m/s, world) and ``angular_velocity`` (rad/s, body
+    axes): ``qvel[:6] = v0 - M[:6, :6]^-1 M[:6, 6:] qvel[6:]``.
+    """
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    v0 = np.concatenate([np.asarray(velocity, dtype=float), np.asarray(angular_velocity, dtype=float)])
+    data.qvel[:6] = v0 - np.linalg.solve(M[:6, :6], M[:6, 6:] @ data.qvel[6:])
+    mujoco.mj_forward(model, data)
 
 
 class Hummingbird:
@@ -140,6 +161,10 @@ class Hummingbird:
         if self.aero is not None:
             self.aero.reset()
         mujoco.mj_forward(m, d)
+
+    def release(self, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0)) -> None:
+        """Free the held body momentum-consistently; see :func:`release`."""
+        release(self.model, self.data, velocity, angular_velocity)
 
     def drive(self) -> dict:
         """Set every servo's controls from the pattern at the current time; return the targets."""
