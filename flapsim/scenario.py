@@ -36,6 +36,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     integral_m_s = 0.01           # integral of the position error (LQI)
     input_fraction = 0.05         # of each wingbeat input's range
     error_limit_m = 0.05          # position error clipped to this per axis
+    delay_steps = 1               # control periods of lag modelled in the design
 
     [sensors]
     position_noise_m = 0.0
@@ -184,7 +185,7 @@ class Scenario:
 _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "hold_beats", "start", "setpoint",
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
 CONTROLLER_KINDS = ("cascaded", "lqr")
-_LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights)}
+_LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
 _LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0))
 
 
@@ -237,8 +238,10 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
                                 f"got {data['controller_kind']!r}")
         kw["controller_kind"] = data["controller_kind"]
     lq = data.get("lqr", {})
-    _keys(f"{source}: [lqr]", lq, set(_LQR_RANGES))
-    kw["lqr"] = {k: _num(f"{source}: lqr.{k}", v, *_LQR_RANGES[k]) for k, v in lq.items()}
+    _keys(f"{source}: [lqr]", lq, set(_LQR_RANGES) | {"delay_steps"})
+    kw["lqr"] = {k: (_int(f"{source}: lqr.{k}", v, 0, 20) if k == "delay_steps" else _num(f"{source}: lqr.{k}", v,
+                                                                                            *_LQR_RANGES[k]))
+                 for k, v in lq.items()}
     se = data.get("sensors", {})
     _keys(f"{source}: [sensors]", se, {"position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s", "delay_s"})
     for k, hi in (("position_noise_m", 1.0), ("attitude_noise_rad", 1.0), ("gyro_noise_rad_s", 100.0), ("delay_s", 1.0)):

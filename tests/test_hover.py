@@ -224,6 +224,23 @@ def test_passive_pitch_variant_trims_and_runs_stably():
     assert np.all(np.isfinite(r.position))
 
 
+@pytest.mark.slow
+def test_passive_pitch_variant_hovers_under_lqr_with_its_stops_holding():
+    """The passive hinge rests on its stops each stroke; stiff stops hold it there (MuJoCo's default 20 ms limit
+    time constant let the wing pass 0.37 rad beyond), and LQR with the command lag modelled holds the hover."""
+    sc = scenario_mod.load("hover_passive")
+    assert sc.controller_kind == "lqr"
+    hb = Hummingbird("passive")
+    r = sim.run(dataclasses.replace(sc, seconds=2.0))
+    s = r.summary
+    assert s["position_max_m"] < 0.03 and s["max_tilt_deg"] < 8.0, s
+    m = hb.model
+    pitch = m.joint("pitch_left")
+    lo, hi = m.jnt_range[pitch.id]
+    assert hi - lo == pytest.approx(2 * 0.7854, abs=1e-3)
+    assert float(m.jnt_solref[pitch.id, 0]) <= 1e-3  # the stiff stops of the model file
+
+
 def test_sensors_validate():
     with pytest.raises(ValueError, match="delay"):
         Sensors(delay=-1.0)

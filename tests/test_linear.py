@@ -99,9 +99,17 @@ def test_modes_are_those_of_insect_hover_qualitatively(model):
 
 
 def test_lqr_controller_stabilises_the_linear_model_and_rejects_bad_weights(model):
-    c = linear.LQRHover(model)
-    assert np.all(c.closed_loop_eigenvalues.real < 0)
-    assert c.K.shape == (4, 15)
+    for d in (0, 1, 3):
+        c = linear.LQRHover(model, linear.LQRWeights(delay_steps=d))
+        assert np.all(c.closed_loop_eigenvalues.real < 0), d
+        assert c.K.shape == (4, 15 + 4 * d)  # 12 states, 3 integrals, the d commands still on their way
+    # the delay-augmented design on a model whose input acts at once must reduce to the delay-free one's
+    # first-step behaviour: with the queue empty, the delayed design still acts on the same state feedback sign
+    c0, c1 = linear.LQRHover(model, linear.LQRWeights(delay_steps=0)), linear.LQRHover(model, linear.LQRWeights())
+    assert np.all(np.sign(c0.K[:, :15])[np.abs(c0.K[:, :15]) > 0.05 * np.abs(c0.K).max()]
+                  == np.sign(c1.K[:, :15])[np.abs(c0.K[:, :15]) > 0.05 * np.abs(c0.K).max()])
+    with pytest.raises(ValueError, match="delay_steps"):
+        linear.LQRWeights(delay_steps=-1)
     with pytest.raises(ValueError, match="LQR weight position_m"):
         linear.LQRWeights(position_m=0.0)
     assert math.isclose(c.rate_hz, 68.0)
@@ -120,3 +128,21 @@ def test_lqr_recovers_from_tilt_and_push_like_the_cascaded_controller():
         assert s["controller"] == "LQRHover"
         assert s["position_max_m"] < 0.05 and s["settle_s"] < 1.5, (name, s)
         assert s["min_joint_limit_margin_rad"] > 0, name
+
+
+def test_delay_aware_lqr_stabilises_the_model_with_that_delay(model):
+    """Close the loop on the sampled model with a true d-step input delay, the controller's queue as in update()."""
+    for d in (1, 2):
+        c = linear.LQRHover(model, linear.LQRWeights(delay_steps=d))
+        Ad, Bd = model.discrete(1.0 / c.rate_hz)
+        x, xi, queue = np.zeros(12), np.zeros(3), np.zeros(4 * d)
+        x[linear.STATES.index("roll")] = 0.05
+        x[linear.STATES.index("vx")] = 0.1
+        pending = [np.zeros(4)] * d  # commands on their way, oldest first
+        for _ in range(600):
+            u = -c.K @ np.concatenate([x, xi, queue])
+            xi = xi + x[:3] / c.rate_hz
+            queue = np.concatenate([u, queue[:-4]])
+            pending.append(u)
+            x = Ad @ x + Bd @ pending.pop(0)
+        assert np.max(np.abs(x)) < 1e-3, d

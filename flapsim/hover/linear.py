@@ -326,6 +326,10 @@ class LQRWeights:
     error_limit_m : float
         The position error the controller acts on is clipped to +- this per axis, m (a large setpoint
         change becomes a steady approach instead of saturating the wingbeat inputs).
+    delay_steps : int
+        Control periods between a reading and the command taking effect, in the design model (the sensors'
+        one-wingbeat average, the wait for the next stroke reversal and the half-beat blend); the designed
+        controller remembers its last ``delay_steps`` commands.  0: no delay modelled.
     """
 
     rate_hz: float = 68.0
@@ -337,9 +341,14 @@ class LQRWeights:
     integral_m_s: float = 0.01
     input_fraction: float = 0.05
     error_limit_m: float = 0.05
+    delay_steps: int = 1
 
     def __post_init__(self) -> None:
+        if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, int) or not 0 <= self.delay_steps <= 20:
+            raise ValueError(f"LQR weight delay_steps must be an integer in [0, 20], got {self.delay_steps!r}")
         for f in dataclasses.fields(self):
+            if f.name == "delay_steps":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"LQR weight {f.name} must be a positive number, got {v!r}")
@@ -369,19 +378,33 @@ class LQRHover:
         dt = 1.0 / self.rate_hz
         Ad, Bd = model.discrete(dt)
         n, m = Bd.shape
-        # augmented with the integral of the position error: xi_{k+1} = xi_k + dt p_k
-        Aa = np.zeros((n + 3, n + 3))
-        Aa[:n, :n], Aa[n:, :3], Aa[n:, n:] = Ad, dt * np.eye(3), np.eye(3)
-        Ba = np.zeros((n + 3, m))
-        Ba[:n] = Bd
-        self.K, self.P = lqr(Aa, Ba, Q, R)
+        d = self.weights.delay_steps
+        # augmented state: [x (12), integral of the position error (3), the last d commands (d m)]
+        #   x_{k+1} = Ad x_k + Bd u_{k-d},  xi_{k+1} = xi_k + dt p_k,  the command queue shifts by one
+        N = n + 3 + d * m
+        Aa = np.zeros((N, N))
+        Aa[:n, :n], Aa[n:n + 3, :3], Aa[n:n + 3, n:n + 3] = Ad, dt * np.eye(3), np.eye(3)
+        Ba = np.zeros((N, m))
+        if d == 0:
+            Ba[:n] = Bd
+        else:
+            q0 = n + 3  # queue: slot j holds u_{k-1-j}; the oldest, u_{k-d}, acts now
+            Aa[:n, q0 + (d - 1) * m: q0 + d * m] = Bd
+            Ba[q0:q0 + m] = np.eye(m)
+            for j in range(1, d):
+                Aa[q0 + j * m: q0 + (j + 1) * m, q0 + (j - 1) * m: q0 + j * m] = np.eye(m)
+        Qa = np.zeros((N, N))
+        Qa[:n + 3, :n + 3] = Q
+        self.K, self.P = lqr(Aa, Ba, Qa, R)
         self.closed_loop_eigenvalues = np.log(np.linalg.eigvals(Aa - Ba @ self.K).astype(complex)) * self.rate_hz
         self._xi = np.zeros(3)
+        self._queue = np.zeros(d * m)
 
     def reset(self, trim: Trim, setpoint) -> None:
         self.trim = trim
         self.last = {}
         self._xi = np.zeros(3)
+        self._queue = np.zeros_like(self._queue)
 
     def update(self, reading, setpoint):
         cy, sy = math.cos(setpoint.yaw), math.sin(setpoint.yaw)
@@ -391,8 +414,12 @@ class LQRHover:
         lim = self.weights.error_limit_m
         e_p = np.clip(Rz.T @ (reading.position - np.asarray(setpoint.position, dtype=float)), -lim, lim)
         e_v = Rz.T @ reading.velocity
-        x = np.concatenate([e_p, e_v, _attitude(R_ref, reading.rotation), reading.gyro, self._xi])
+        x = np.concatenate([e_p, e_v, _attitude(R_ref, reading.rotation), reading.gyro, self._xi, self._queue])
         u = -self.K @ x
         self._xi = self._xi + e_p / self.rate_hz
+        if self._queue.size:  # the command as applied (saturated), newest first
+            applied = np.array(self.trim.command.changed(**dict(zip(INPUTS, u, strict=True))).as_tuple()[:4])
+            applied -= np.array(self.trim.command.as_tuple()[:4])
+            self._queue = np.concatenate([applied, self._queue[:-len(INPUTS)]])
         self.last = {"state": x, "input": u}
         return self.trim.command.changed(**dict(zip(INPUTS, u)))

@@ -136,7 +136,9 @@ class Hummingbird:
         self._sensor = {n: (int(m.sensor(n).adr[0]), int(m.sensor(n).dim[0]))
                         for n in ("gyro", "accelerometer", "position", "orientation")}
         self.pattern: ModulatedWingbeat | None = None
-        limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in ("stroke", "pitch")]
+        # the driven joints' limits (a passive pitch hinge rests on its stops by design: not counted)
+        kinds = ("stroke", "pitch") if variant == "actuated" else ("stroke",)
+        limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in kinds]
         self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
 
@@ -198,6 +200,7 @@ class Hummingbird:
         return float(np.degrees(np.arccos(np.clip(z[2], -1.0, 1.0))))
 
     def joint_limit_margin(self) -> float:
-        """Smallest distance of a wing joint (stroke, pitch) from its range limits, rad (negative: beyond)."""
+        """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
+        (negative: beyond)."""
         q = self.data.qpos[self._limit_adr]
         return float(min(np.min(q - self._limit_rng[:, 0]), np.min(self._limit_rng[:, 1] - q)))

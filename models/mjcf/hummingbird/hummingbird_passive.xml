@@ -3,8 +3,11 @@
   <include file="hummingbird_common.xml"/>
   <default>
     <default class="pitch">
-      <!-- passive pitch hinge: torsional spring about the vertical, limits pi/2 +- 0.785 rad (approximate stiffness) -->
-      <joint type="hinge" stiffness="4e-3" springref="1.5708" damping="1e-6" armature="1e-8" range="0.7854 2.3562"/>
+      <!-- passive pitch hinge: torsional spring about the vertical, limits pi/2 +- 0.785 rad (approximate stiffness);
+           the stops are stiff (limit time constant 0.5 ms, MuJoCo default 20 ms): a 34 Hz wing hits them every
+           half-beat, and the default let it pass 0.37 rad beyond them -->
+      <joint type="hinge" stiffness="4e-3" springref="1.5708" damping="1e-6" armature="1e-8" range="0.7854 2.3562"
+             solreflimit="0.0005 1"/>
     </default>
   </default>
   <actuator>
