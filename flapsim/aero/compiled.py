@@ -35,7 +35,7 @@ CFG = {name: i for i, name in enumerate((
     "on_quasi_steady", "on_polhamus", "on_wagner", "on_kussner", "on_added_mass_dirichlet", "on_added_mass_kutta",
 ))}
 #: Rows of the packed per-strip geometry (see :func:`pack_geometry`).
-GEO = {name: i for i, name in enumerate(("r", "b", "a", "phi", "te_arm", "le_arm", "delta", "dr"))}
+GEO = {name: i for i, name in enumerate(("r", "b", "a", "sweep", "te_arm", "le_arm", "delta", "dr"))}
 
 # WakeState.sc slots (flapsim.aero.model._SCALARS) and SecondaryWake.meta slots
 _STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN = range(11)
@@ -74,7 +74,7 @@ def pack_geometry(aero) -> np.ndarray:
     g[GEO["r"]] = w.r
     g[GEO["b"]] = w.b
     g[GEO["a"]] = w.a
-    g[GEO["phi"]] = w.phi
+    g[GEO["sweep"]] = np.sqrt(1.0 + w.phi * w.phi)  # sqrt(1 + phi^2) of eq. (100), constant per strip
     g[GEO["te_arm"]] = aero._te_arm
     g[GEO["le_arm"]] = aero._le_arm
     g[GEO["delta"]] = aero._delta
@@ -190,8 +190,8 @@ def _suction(u_N, bd, b, a, rho, exact):
 
 
 @_jit
-def _polhamus_normal(u_N, bd, b, a, phi, rho, exact, turn):
-    """strip.polhamus: (F_N, F_P) per unit span, eqs. (100)-(102), T_P by errata A2."""
+def _polhamus_normal(u_N, bd, b, a, sweep, rho, exact, turn):
+    """strip.polhamus: (F_N, F_P) per unit span, eqs. (100)-(102), T_P by errata A2; sweep = sqrt(1 + phi^2)."""
     F_PQ = _suction(u_N, bd, b, a, rho, exact)
     if turn == 0:
         v = u_N - b * bd * a
@@ -200,17 +200,17 @@ def _polhamus_normal(u_N, bd, b, a, phi, rho, exact, turn):
     else:
         v = u_N
     T_P = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (0.0 if v == 0.0 else v))
-    return F_PQ * math.sqrt(1.0 + phi * phi) * T_P, -F_PQ
+    return F_PQ * sweep * T_P, -F_PQ
 
 
 @_jit
-def _wake_input(u_P, u_N, bd, sb, cb, b, a, phi, rho, exact, turn, pol_on, vertical):
+def _wake_input(u_P, u_N, bd, sb, cb, b, a, sweep, rho, exact, turn, pol_on, vertical):
     """WingAero._wake_input: the force per unit span the wake models work on (Section 6.8, errata A4)."""
     F = 2.0 * PI * rho * b * u_P * (u_N + b * bd * (0.5 - a))  # eq. (23)
     pN = 0.0
     pP = 0.0
     if pol_on:
-        pN, pP = _polhamus_normal(u_N, bd, b, a, phi, rho, exact, turn)
+        pN, pP = _polhamus_normal(u_N, bd, b, a, sweep, rho, exact, turn)
         F = F + pN
     if vertical:
         par = _suction(u_N, bd, b, a, rho, exact)
@@ -248,7 +248,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
     Returns 1 if a stroke reversal happened at this step, else 0.  The caller has checked the inputs.
     """
     n = u_P.shape[0]
-    r, b, a, phi = geo[0], geo[1], geo[2], geo[3]
+    r, b, a, sweep = geo[0], geo[1], geo[2], geo[3]
     te_arm, le_arm, delta, dr = geo[4], geo[5], geo[6], geo[7]
     rho, kf = cfg[CFG_RHO], cfg[CFG_KF]
     exact, turn = cfg[CFG_EXACT] != 0.0, int(cfg[CFG_TURN])
@@ -289,7 +289,8 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
     for i in range(n):
         bi, ai, rh = b[i], a[i], rho
         uP, uN, bdi = u_P[i], u_N[i], bd[i]
-        cb, sb = math.cos(beta[i]), math.sin(beta[i])
+        if i == 0 or beta[i] != beta[i - 1]:  # a rigid wing has one pitch angle: one cos and sin per wing
+            cb, sb = math.cos(beta[i]), math.sin(beta[i])
         x_h = r[i] * x_h0
         z_h = r[i] * -spsi
         u_Nm = uN - bi * bdi * ai
@@ -299,7 +300,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         out[0, 1, i] = _suction(uN, bdi, bi, ai, rh, exact)
         out[0, 2, i] = PI * rh * bi * bi * uP * (uN * (1.0 + 2.0 * ai) - 2.0 * bdi * bi * ai * ai)
         # Polhamus, eqs. (100)-(102), acting at polhamus_point (A10)
-        pN, pP = _polhamus_normal(uN, bdi, bi, ai, phi[i], rh, exact, turn)
+        pN, pP = _polhamus_normal(uN, bdi, bi, ai, sweep[i], rh, exact, turn)
         out[1, 0, i] = pN
         out[1, 1, i] = pP
         out[1, 2, i] = pN * bi * (ai - zp)
@@ -359,7 +360,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             wx /= TWO_PI  # wake.induced_velocity: Gamma/(2 pi) (-(z - zv), x - xv) / (d^2 + delta^2)
             wz /= TWO_PI
             wn = wx * sb + wz * cb  # eq. (121)
-            dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, phi[i], rh, exact, turn, pol_on, vertical) - base
+            dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, sweep[i], rh, exact, turn, pol_on, vertical) - base
         else:
             wn = 0.0
             dF_K = 0.0

@@ -187,9 +187,11 @@ class Arena:
                 pos += size
         self.status = np.zeros(len(wings), dtype=np.int64)
 
-    def step(self, xpos, xmat, cvel, subtree_com, xipos, wind, dt) -> np.ndarray:
-        """Step every wing; returns each wing's status bits (see :func:`wing_step`)."""
-        session_step(xpos, xmat, cvel, subtree_com, xipos, wind, dt, self.buffer, self.layout, self.status)
+    def step(self, xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt) -> np.ndarray:
+        """Step every wing and write its wrench into ``xfrc_applied`` (zero where the step failed); returns each
+        wing's status bits (see :func:`wing_step`)."""
+        session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, self.buffer, self.layout,
+                     self.status)
         return self.status
 
 
@@ -199,8 +201,8 @@ def _v(buf, o, size):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def session_step(xpos, xmat, cvel, subtree_com, xipos, wind, dt, buf, layout, status):
-    """:func:`wing_step` for every wing of an :class:`Arena`."""
+def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, buf, layout, status):
+    """:func:`wing_step` for every wing of an :class:`Arena`, each wrench written to its body's xfrc_applied row."""
     for k in range(layout.shape[0]):
         L = layout[k]
         n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
@@ -223,3 +225,7 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, wind, dt, buf, layout, st
             _v(buf, o[29], n * 3).reshape((n, 3)), _v(buf, o[30], 15).reshape((5, 3)), _v(buf, o[31], 3),
             _v(buf, o[32], 6), _v(buf, o[33], 18 * n).reshape((6, 3, n)), _v(buf, o[34], 3 * n).reshape((3, n)),
             _v(buf, o[35], n))
+        wrench = _v(buf, o[32], 6)
+        ok = (status[k] & (BAD_KINEMATICS | BAD_LOADS)) == 0
+        for j in range(6):
+            xfrc_applied[L[6], j] = wrench[j] if ok else 0.0

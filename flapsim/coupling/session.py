@@ -364,7 +364,10 @@ class Aerodynamics:
         self._t_commit = t
         # inside mj_step with RK4 three stage calls follow (t+h/2, t+h/2, t+h); without a callback none do
         self._pending_stages = 3 if (self._rk4 and _in_callback) else 0
-        self._write(data)
+        if self._arena is None:
+            self._write(data)
+        elif self._stab_dofs.size:  # the compiled step has written the wrenches
+            data.qfrc_applied[self._stab_dofs] = self._stab_torque
         for fn in self._observers:
             fn(self, data)
 
@@ -396,7 +399,8 @@ class Aerodynamics:
     def _step_compiled(self, data, t: float, dt: float) -> None:
         views = self._views
         if views is None or views[0] is not data:
-            views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos))
+            views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos,
+                                          data.xfrc_applied))
         status = self._arena.step(*views[1], self._wind_now, dt)
         for w, st in zip(self.wings, status):
             o = w.out
