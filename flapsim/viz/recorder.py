@@ -267,6 +267,12 @@ class RerunRecorder:
                 "wake": np.empty((B, 3)),
             })
         self._tips = {w.name: [] for w in self.aero.wings}  # tip positions since the last reversal
+        self._raw_rows = [(r["arr"], r["frame"], r["pts"], r["dir"], r["ang"], r["wake"]) for r in self._raw]
+        self._bodies_idx = np.array(self._bodies, dtype=int)
+        self._xyzw = np.array([1, 2, 3, 0])
+        self._data_views = None
+        self._pending_points: dict = {}
+        self._pending_extra: dict = {}
 
     # -- per step ---------------------------------------------------------------
     def log_scalars(self, name: str, values, names=None) -> None:
@@ -276,12 +282,10 @@ class RerunRecorder:
             self._extra_names[name] = tuple(names) if names is not None else tuple(str(i) for i in range(v.size))
             self.rec.log(f"plots/extra/{name}", self.rr.SeriesLines(names=list(self._extra_names[name])), static=True)
             self._extra[name] = [np.full(v.size, np.nan)] * self._rows  # rows of this batch logged before it
-        self._pending_extra = getattr(self, "_pending_extra", {})
         self._pending_extra[name] = v
 
     def log_point(self, name: str, position) -> None:
         """A 3D point for ``world/<name>`` at the current step (the body, a setpoint); its path is drawn too."""
-        self._pending_points = getattr(self, "_pending_points", {})
         self._pending_points[name] = np.asarray(position, dtype=float).copy()
 
     def _on_step(self, aero, data) -> None:
@@ -302,33 +306,55 @@ class RerunRecorder:
         """Copy this step's raw values into the buffers (the arithmetic waits for :meth:`flush`)."""
         i = self._rows
         self._t[i] = data.time
-        b = self._bodies
-        self._pose[i, :, :3] = data.xpos[b]
-        self._pose[i, :, 3:] = data.xquat[b][:, [1, 2, 3, 0]]
-        for w, raw in zip(self.aero.wings, self._raw):
+        views = self._data_views
+        if views is None or views[0] is not data:  # MjData's arrays never move: wrap them once
+            views = self._data_views = (data, data.xpos, data.xquat)
+        _, xpos, xquat = views
+        b = self._bodies_idx
+        self._pose[i, :, :3] = xpos[b]
+        self._pose[i, :, 3:] = xquat[b][:, self._xyzw]
+        for w, raw in zip(self.aero.wings, self._raw_rows, strict=True):
+            arr_buf, frame, pts, dirs, ang, wake = raw
             o = w.out  # its buffers, read without the copies its public attributes make
             arr, total = o._arrays
-            raw["arr"][i, :-1] = arr
-            raw["arr"][i, -1] = total
-            fr = raw["frame"][i]
+            arr_buf[i, :-1] = arr
+            arr_buf[i, -1] = total
+            fr = frame[i]
             v = o._vec  # normal, chord, span, up, stroke direction
-            fr[0], fr[1], fr[2], fr[3], fr[4] = v[0], v[1], v[3], v[4], o._wrench[:3]
-            fr[5] = data.xpos[w.body] + data.xmat[w.body].reshape(3, 3) @ self._tip_local[w.name]
-            raw["pts"][i] = o._P
+            fr[:2] = v[:2]
+            fr[2:4] = v[3:5]
+            fr[4] = o._wrench[:3]  # the tip (row 5) is computed in flush from the body pose
+            pts[i] = o._P
             st = w.state
-            raw["dir"][i] = st.direction or 1
-            raw["ang"][i] = o._ang
-            raw["wake"][i] = (st.downwash, st.s[w.aero._ref], st.strokes)
-        for name, p in getattr(self, "_pending_points", {}).items():
-            self._points.setdefault(name, []).append((self._t[i], p))
-        self._pending_points = {}
-        pending = getattr(self, "_pending_extra", {})
-        for name in self._extra:
-            v = pending.get(name)
-            self._extra[name].append(v if v is not None else np.full(len(self._extra_names[name]), np.nan))
-        self._pending_extra = {}
+            dirs[i] = st.direction or 1
+            ang[i] = o._ang
+            wake[i] = (st.downwash, st.s[w.aero._ref], st.strokes)
+        if self._pending_points:
+            for name, p in self._pending_points.items():
+                self._points.setdefault(name, []).append((self._t[i], p))
+            self._pending_points = {}
+        if self._extra:
+            pending = self._pending_extra
+            for name in self._extra:
+                v = pending.get(name)
+                self._extra[name].append(v if v is not None else np.full(len(self._extra_names[name]), np.nan))
+            self._pending_extra = {}
         self._rows += 1
         self._logged += 1
+
+    def _tips_of(self, k: int, n: int) -> np.ndarray:
+        """World positions of wing ``k``'s tip for the first ``n`` rows, from its body's logged pose."""
+        w = self.aero.wings[k]
+        j = self._bodies.index(w.body)
+        pos, q = self._pose[:n, j, :3], self._pose[:n, j, 3:]  # quaternion x y z w
+        x, y, z, s = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        t = self._tip_local[w.name]
+        R = np.stack([
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * s), 2 * (x * z + y * s)], axis=-1),
+            np.stack([2 * (x * y + z * s), 1 - 2 * (x * x + z * z), 2 * (y * z - x * s)], axis=-1),
+            np.stack([2 * (x * z - y * s), 2 * (y * z + x * s), 1 - 2 * (x * x + y * y)], axis=-1),
+        ], axis=1)
+        return pos + R @ t
 
     def _reversal(self, data) -> None:
         """Redraw the filaments (they have just dropped) and the finished stroke's tip path."""
@@ -371,6 +397,8 @@ class RerunRecorder:
         t0 = time.perf_counter()
         idx = [rr.TimeColumn("sim_time", duration=self._t[:n])]
         send = self.rec.send_columns
+        for k, raw in enumerate(self._raw):
+            raw["frame"][:n, 5] = self._tips_of(k, n)
         derived = [self._derive(k, n) for k in range(len(self._raw))]
         if self.force_scale is None:
             # typical, not peak, forces get a visible length: the 95th percentile is drawn 0.6 R long
