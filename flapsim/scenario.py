@@ -36,6 +36,8 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     integral_m_s = 0.01           # integral of the position error (LQI)
     input_fraction = 0.05         # of each wingbeat input's range
     error_limit_m = 0.05          # position error clipped to this per axis
+    integral_limit_m_s = 0.06     # the error's integral held within this (anti-windup)
+    reference_hz = 0.6            # setpoint changes through a reference model (0: none)
     delay_steps = 1               # control periods of lag modelled in the design
 
     [sensors]
@@ -186,7 +188,7 @@ _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_e
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
 CONTROLLER_KINDS = ("cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
-_LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0))
+_LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0), reference_hz=(0.0, 100.0))
 
 
 def from_dict(data: dict, *, source: str = "scenario") -> Scenario:

@@ -326,6 +326,12 @@ class LQRWeights:
     error_limit_m : float
         The position error the controller acts on is clipped to +- this per axis, m (a large setpoint
         change becomes a steady approach instead of saturating the wingbeat inputs).
+    integral_limit_m_s : float
+        The integral of the position error is held within +- this per axis, m s (anti-windup).
+    reference_hz : float
+        Setpoint changes pass through a critically damped second-order reference model of this natural
+        frequency (as in the cascaded controller); the controller regulates the deviation from its position
+        and velocity, Hz.  0: the setpoint itself.
     delay_steps : int
         Control periods between a reading and the command taking effect, in the design model (the sensors'
         one-wingbeat average, the wait for the next stroke reversal and the half-beat blend); the designed
@@ -341,6 +347,8 @@ class LQRWeights:
     integral_m_s: float = 0.01
     input_fraction: float = 0.05
     error_limit_m: float = 0.05
+    integral_limit_m_s: float = 0.06
+    reference_hz: float = 0.6
     delay_steps: int = 1
 
     def __post_init__(self) -> None:
@@ -350,6 +358,8 @@ class LQRWeights:
             if f.name == "delay_steps":
                 continue
             v = getattr(self, f.name)
+            if f.name == "reference_hz" and isinstance(v, (int, float)) and not isinstance(v, bool) and v == 0:
+                continue  # 0: no reference model
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"LQR weight {f.name} must be a positive number, got {v!r}")
 
@@ -399,12 +409,14 @@ class LQRHover:
         self.closed_loop_eigenvalues = np.log(np.linalg.eigvals(Aa - Ba @ self.K).astype(complex)) * self.rate_hz
         self._xi = np.zeros(3)
         self._queue = np.zeros(d * m)
+        self._ref = None
 
     def reset(self, trim: Trim, setpoint) -> None:
         self.trim = trim
         self.last = {}
         self._xi = np.zeros(3)
         self._queue = np.zeros_like(self._queue)
+        self._ref = None  # reference model: position, velocity (m, m/s)
 
     def update(self, reading, setpoint):
         cy, sy = math.cos(setpoint.yaw), math.sin(setpoint.yaw)
@@ -412,11 +424,25 @@ class LQRHover:
         cp, sp = math.cos(self.trim.body_pitch), math.sin(self.trim.body_pitch)
         R_ref = Rz @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
         lim = self.weights.error_limit_m
-        e_p = np.clip(Rz.T @ (reading.position - np.asarray(setpoint.position, dtype=float)), -lim, lim)
-        e_v = Rz.T @ reading.velocity
+        target = np.asarray(setpoint.position, dtype=float)
+        p_ref, v_ref = target, np.zeros(3)
+        fr = self.weights.reference_hz
+        if fr > 0:  # critically damped reference model, semi-implicit Euler (stable for w dt < 2)
+            if self._ref is None:
+                self._ref = (reading.position.copy(), np.zeros(3))
+            w, dt = 2 * math.pi * fr, 1.0 / self.rate_hz
+            p_ref, v_ref = self._ref
+            v_ref = v_ref + (w * w * (target - p_ref) - 2 * w * v_ref) * dt
+            p_ref = p_ref + v_ref * dt
+            self._ref = (p_ref, v_ref)
+        raw = Rz.T @ (reading.position - p_ref)
+        e_p = np.clip(raw, -lim, lim)
+        e_v = Rz.T @ (reading.velocity - v_ref)
         x = np.concatenate([e_p, e_v, _attitude(R_ref, reading.rotation), reading.gyro, self._xi, self._queue])
         u = -self.K @ x
-        self._xi = self._xi + e_p / self.rate_hz
+        # anti-windup: the integral is held within +- integral_limit_m_s
+        xm = self.weights.integral_limit_m_s
+        self._xi = np.clip(self._xi + e_p / self.rate_hz, -xm, xm)
         if self._queue.size:  # the command as applied (saturated), newest first
             applied = np.array(self.trim.command.changed(**dict(zip(INPUTS, u, strict=True))).as_tuple()[:4])
             applied -= np.array(self.trim.command.as_tuple()[:4])
