@@ -47,7 +47,7 @@ def test_hover_model_is_symmetric_and_its_kinematic_rows_are_right(model):
     # left-right symmetry: no coupling between the longitudinal and lateral motions
     assert np.max(np.abs(A[np.ix_(lon, lat)])) < 1e-6 * np.max(np.abs(A))
     assert np.max(np.abs(A[np.ix_(lat, lon)])) < 1e-6 * np.max(np.abs(A))
-    u_lon = [0, 2]  # amplitude, bias
+    u_lon = [0, 2, 4, 5]  # amplitude, bias, frequency, pitch amplitude
     u_lat = [1, 3]  # differential, split cycle
     assert np.max(np.abs(B[np.ix_(lon, u_lat)])) < 1e-6 * np.max(np.abs(B))
     assert np.max(np.abs(B[np.ix_(lat, u_lon)])) < 1e-6 * np.max(np.abs(B))
@@ -135,6 +135,7 @@ def test_delay_aware_lqr_stabilises_the_model_with_that_delay(model):
     for d in (1, 2):
         c = linear.LQRHover(model, linear.LQRWeights(delay_steps=d))
         Ad, Bd = model.discrete(1.0 / c.rate_hz)
+        Bd = Bd[:, :len(linear.CONTROLS)]
         x, xi, queue = np.zeros(12), np.zeros(3), np.zeros(4 * d)
         x[linear.STATES.index("roll")] = 0.05
         x[linear.STATES.index("vx")] = 0.1
@@ -146,3 +147,11 @@ def test_delay_aware_lqr_stabilises_the_model_with_that_delay(model):
             pending.append(u)
             x = Ad @ x + Bd @ pending.pop(0)
         assert np.max(np.abs(x)) < 1e-3, d
+
+
+def test_frequency_column_follows_lift_proportional_to_frequency_squared(model):
+    """At fixed angles the wing speed scales with f, so the mean lift (the weight at trim) scales with f^2:
+    d(vz')/df = 2 g / f.  The wake terms (Wagner, Küssner, downwash) make it only approximately so."""
+    f = model.trim.command.frequency
+    got = model.B[linear.STATES.index("vz"), linear.INPUTS.index("frequency")]
+    assert got == pytest.approx(2 * 9.81 / f, rel=0.15)

@@ -17,8 +17,9 @@ scales to T (a first-order difference quotient would not be).
 State (12), in the hover frame (yaw of the setpoint, body pitched at the
 trim): ``x, y, z`` (m, centre of mass), ``vx, vy, vz`` (m/s), ``roll, pitch,
 yaw`` (rad, rotation vector of the body relative to its trim attitude, body
-axes), ``p, q, r`` (rad/s, body rates).  Inputs (4): ``amplitude,
-differential, bias`` (rad) and ``split_cycle`` (cycles) about the trim.
+axes), ``p, q, r`` (rad/s, body rates).  Inputs (6): ``amplitude,
+differential, bias`` (rad), ``split_cycle`` (cycles), ``frequency`` (Hz) and ``pitch_amplitude``
+(rad) about the trim; LQR commands the first four.
 """
 
 from __future__ import annotations
@@ -33,18 +34,21 @@ from .trim import Trim
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
 
-__all__ = ["STATES", "STATE_UNITS", "INPUTS", "INPUT_UNITS", "LinearModel", "Mode", "linearise", "lqr",
+__all__ = ["STATES", "STATE_UNITS", "INPUTS", "INPUT_UNITS", "CONTROLS", "LinearModel", "Mode", "linearise", "lqr",
            "LQRHover", "LQRWeights", "expm", "logm"]
 
 STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
 LONGITUDINAL = ("x", "z", "vx", "vz", "pitch", "q")
 LATERAL = ("y", "vy", "roll", "yaw", "p", "r")
-INPUTS = ("amplitude", "differential", "bias", "split_cycle")
-INPUT_UNITS = ("rad", "rad", "rad", "cycle")
+#: Inputs of the model: every wingbeat parameter (flapsim.hover.wingbeat.LIMITS), about the trim.
+INPUTS = ("amplitude", "differential", "bias", "split_cycle", "frequency", "pitch_amplitude")
+INPUT_UNITS = ("rad", "rad", "rad", "cycle", "Hz", "rad")
+#: The inputs LQRHover commands (frequency and pitch amplitude stay at the trim).
+CONTROLS = INPUTS[:4]
 #: Finite-difference steps (central), in the units above.
 STATE_STEPS = (0.01, 0.01, 0.01, 0.05, 0.05, 0.05, 0.02, 0.02, 0.02, 0.5, 0.5, 0.5)
-INPUT_STEPS = (0.02, 0.04, 0.02, 0.02)
+INPUT_STEPS = (0.02, 0.04, 0.02, 0.02, 0.5, 0.02)
 
 
 # ---- matrix functions (numpy only) -----------------------------------------------------------------------
@@ -125,7 +129,7 @@ class LinearModel:
     ----------
     A : ndarray (12, 12)
         1/s (rows: rates of :data:`STATES`; e.g. A[vx, pitch] in m/s^2 per rad).
-    B : ndarray (12, 4)
+    B : ndarray (12, 6)
         Rates per unit input (e.g. B[vz, amplitude] in m/s^2 per rad).
     Phi, Gamma : ndarray
         The one-wingbeat map the model was identified from.
@@ -254,7 +258,7 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
 
 
 def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None) -> LinearModel:
-    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + 4) runs."""
+    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + 6) + 1 runs."""
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
     n, k = len(STATES), len(INPUTS)
@@ -368,7 +372,7 @@ class LQRWeights:
 
         dev = np.array([self.position_m] * 3 + [self.velocity_m_s] * 3 + [self.angle_rad] * 2 + [self.yaw_rad]
                        + [self.rate_rad_s] * 3 + [self.integral_m_s] * 3)  # the last three: LQI integrals
-        span = np.array([LIMITS[n][1] - LIMITS[n][0] for n in INPUTS])
+        span = np.array([LIMITS[n][1] - LIMITS[n][0] for n in CONTROLS])
         return np.diag(1.0 / dev ** 2), np.diag(1.0 / (self.input_fraction * span) ** 2)
 
 
@@ -387,6 +391,7 @@ class LQRHover:
         Q, R = self.weights.matrices()
         dt = 1.0 / self.rate_hz
         Ad, Bd = model.discrete(dt)
+        Bd = Bd[:, :len(CONTROLS)]
         n, m = Bd.shape
         d = self.weights.delay_steps
         # augmented state: [x (12), integral of the position error (3), the last d commands (d m)]
@@ -444,8 +449,8 @@ class LQRHover:
         xm = self.weights.integral_limit_m_s
         self._xi = np.clip(self._xi + e_p / self.rate_hz, -xm, xm)
         if self._queue.size:  # the command as applied (saturated), newest first
-            applied = np.array(self.trim.command.changed(**dict(zip(INPUTS, u, strict=True))).as_tuple()[:4])
+            applied = np.array(self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True))).as_tuple()[:4])
             applied -= np.array(self.trim.command.as_tuple()[:4])
-            self._queue = np.concatenate([applied, self._queue[:-len(INPUTS)]])
+            self._queue = np.concatenate([applied, self._queue[:-len(CONTROLS)]])
         self.last = {"state": x, "input": u}
-        return self.trim.command.changed(**dict(zip(INPUTS, u)))
+        return self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True)))
