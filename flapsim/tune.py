@@ -205,6 +205,8 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
     if not (math.isfinite(seconds) and 0 < seconds <= 60):
         raise ValueError(f"seconds must lie in (0, 60], got {seconds!r}")
     cases = list(cases)
+    for case in cases:  # every case must load before any simulation work
+        _case_scenario(case)
     names, lo, hi = _bounds(kind)
     x0 = _defaults(kind)
     if start:

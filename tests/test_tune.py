@@ -17,6 +17,8 @@ def test_cases_parse_and_bad_ones_are_named():
         tune.parse_cases(" , ")
     with pytest.raises(ValueError, match="unknown gain"):
         tune.tune([tune.Case("tilt")], start={"attitude_gain": 1.0}, backend=object())
+    with pytest.raises(scenario.ScenarioError, match="no scenario file"):
+        tune.tune([tune.Case("tilt"), tune.Case("windy_day")], backend=object())  # before any rollout
 
 
 def test_a_seed_draws_a_different_disturbance_of_the_same_size():
