@@ -8,6 +8,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     seconds = 3.0                 # simulated time, s
     seed = 0                      # sensor noise
     open_loop = false             # true: the trim command without feedback
+    open_loop_after_s = 0.0       # with open_loop: fly under the controller this long, then freeze its command
     rrd_every = 10                # with --rrd: log every N-th step
     hold_beats = 6                # wingbeats flapped with the body held before t = 0 (the wake fills)
 
@@ -137,6 +138,7 @@ class Scenario:
     seconds: float = 6.0
     seed: int = 0
     open_loop: bool = False
+    open_loop_after_s: float = 0.0
     rrd_every: int = 10
     hold_beats: int = 6
     start_position: tuple = (0.0, 0.0, 0.3)
@@ -184,7 +186,7 @@ class Scenario:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
 
-_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "rrd_every", "hold_beats", "start", "setpoint",
+_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_loop_after_s", "rrd_every", "hold_beats", "start", "setpoint",
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
 CONTROLLER_KINDS = ("cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
@@ -213,6 +215,8 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
         if not isinstance(data["open_loop"], bool):
             raise ScenarioError(f"{source}: open_loop must be true or false")
         kw["open_loop"] = data["open_loop"]
+    if "open_loop_after_s" in data:
+        kw["open_loop_after_s"] = _num(f"{source}: open_loop_after_s", data["open_loop_after_s"], 0.0, 600.0)
     if "rrd_every" in data:
         kw["rrd_every"] = _int(f"{source}: rrd_every", data["rrd_every"], 1, 100000)
     if "hold_beats" in data:

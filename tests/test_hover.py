@@ -178,11 +178,20 @@ def test_step_moves_to_the_new_setpoint(flown):
 
 
 def test_open_loop_hover_diverges_in_pitch(flown):
-    """Insect hover is unstable without feedback (data.md section 5): the trim alone tips over."""
+    """Insect hover is unstable without feedback (data.md section 5): with the command frozen after a flying
+    hover the vehicle swings in pitch with growing amplitude; its period and growth are those of the linear
+    model's unstable longitudinal mode within a factor of two (the swings reach 60 deg, far from linear)."""
     r = flown["open_loop"]
     assert np.max(np.abs(r.rpy_deg[:, 1])) > 20.0
-    growth = r.summary["open_loop_growth"]
-    assert growth["mode"] == "pitch" and 0.01 < growth["doubling_s"] < 0.3
+    g = r.summary["open_loop_growth"]
+    assert g["mode"] == "pitch" and g["method"] == "extrema", g
+    lin = next(m for m in sim.linear_for("actuated", scenario_mod.load("open_loop").aero_config()).modes(
+        ("x", "z", "vx", "vz", "pitch", "q")) if m.kind == "unstable oscillatory")
+    assert 0.5 < g["period_s"] / lin.period_s < 2.0, (g, lin)
+    assert 0.5 < g["doubling_s"] / lin.time_s < 2.0, (g, lin)
+    # before the freeze, the controller held it
+    before = r.t < 1.0
+    assert np.max(np.abs(r.rpy_deg[before, 1])) < 10.0
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 

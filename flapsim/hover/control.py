@@ -28,7 +28,7 @@ from .trim import Trim
 from .vehicle import Measurement
 from .wingbeat import WingbeatCommand
 
-__all__ = ["Setpoint", "Reading", "Sensors", "HoverGains", "CascadedHover", "OpenLoop"]
+__all__ = ["Setpoint", "Reading", "Sensors", "HoverGains", "CascadedHover", "OpenLoop", "FreezeAfter"]
 
 G = 9.81
 
@@ -296,3 +296,33 @@ class OpenLoop:
 
     def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
         return self.trim.command
+
+
+class FreezeAfter:
+    """A controller until ``t_off`` (s), then its last command, frozen: open loop from a controlled hover.
+
+    The vehicle then leaves a state that feedback held (wake, servos and body on their flight motion),
+    unlike :class:`OpenLoop`, which starts from the held-body release.
+    """
+
+    def __init__(self, inner, t_off: float):
+        if not (math.isfinite(t_off) and t_off >= 0):
+            raise ValueError(f"t_off must be a time >= 0 s, got {t_off!r}")
+        self.inner, self.t_off, self.rate_hz = inner, float(t_off), inner.rate_hz
+        self._frozen: WingbeatCommand | None = None
+
+    def reset(self, trim: Trim, setpoint: Setpoint) -> None:
+        self.inner.reset(trim, setpoint)
+        self._t0 = None
+        self._frozen = None
+        self.last = {}
+
+    def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
+        if self._t0 is None:
+            self._t0 = r.t
+        if self._frozen is None or r.t - self._t0 < self.t_off:
+            cmd = self.inner.update(r, sp)
+            if r.t - self._t0 < self.t_off or self._frozen is None:
+                self._frozen = cmd
+        self.last = getattr(self.inner, "last", {})
+        return self._frozen

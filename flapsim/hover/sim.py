@@ -43,8 +43,13 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1):
 def make_controller(scenario, mass: float, progress=None):
     """The controller a scenario asks for: open loop, the cascaded controller or LQR, with its gains."""
     sc = scenario
-    if sc.open_loop:
+    if sc.open_loop and sc.open_loop_after_s <= 0:
         return OpenLoop()
+    if sc.open_loop:
+        from .control import FreezeAfter
+
+        return FreezeAfter(make_controller(dataclasses.replace(sc, open_loop=False), mass, progress),
+                           sc.open_loop_after_s)
     if sc.controller_kind == "lqr":
         from .linear import LQRHover, LQRWeights
 
@@ -209,31 +214,61 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     }
     if sc.open_loop:
         tilt = np.array(rows_tilt)
-        cut = int(np.flatnonzero(tilt > 45.0)[0]) if np.any(tilt > 45.0) else len(tilt)  # before Euler angles flip
-        summary["open_loop_growth"] = _growth(t_arr[:cut], np.array(rows_rpy)[:cut], P[:cut])
+        start = int(np.searchsorted(t_arr, sc.open_loop_after_s))  # from when the feedback stops
+        over = np.flatnonzero(tilt[start:] > 80.0)
+        cut = start + int(over[0]) if over.size else len(tilt)  # before the Euler angles flip
+        summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
+                                              beat_hz=tr.command.frequency)
     res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary)
     if recorder is not None:
         recorder.close(summary)
     return res
 
 
-def _growth(t, rpy_deg, P) -> dict:
-    """Which attitude runs away without feedback (pitch: the longitudinal mode, with x), and its doubling time."""
+def _growth(t, rpy_deg, P, beat_hz: float = 34.0) -> dict:
+    """Which attitude runs away without feedback (pitch: the longitudinal mode, with x), and how fast.
+
+    If the run swings through at least three extrema (an oscillatory divergence, as from a flying hover),
+    the period is twice their mean spacing and the amplitude doubling time comes from the ratio of
+    successive same-sign extrema (``method: "extrema"``).  Otherwise (a run that tips over in one go) a
+    log-linear fit of the deviation from 1 to 30 deg (``method: "log-linear fit"``): for a rise that is
+    not exponential, such as a constant-rate rotation from the release, that is only a rough rate.
+    """
     dev = {"roll": np.radians(rpy_deg[:, 0] - rpy_deg[0, 0]), "pitch": np.radians(rpy_deg[:, 1] - rpy_deg[0, 1]),
-           "yaw": np.radians(rpy_deg[:, 2] - rpy_deg[0, 2]),
-           "x": (P[:, 0] - P[0, 0]) / 0.05, "y": (P[:, 1] - P[0, 1]) / 0.05, "z": (P[:, 2] - P[0, 2]) / 0.05}
-    # the attitude that runs away drives the translation (pitch with x: the longitudinal mode)
+           "yaw": np.radians(rpy_deg[:, 2] - rpy_deg[0, 2])}
     name = max(("roll", "pitch", "yaw"), key=lambda k: float(np.max(np.abs(dev[k]))))
-    a = np.abs(dev[name])
-    # from the first time it passes 1 deg (or 1 mm) until it reaches 30 deg (or 3 cm), or the end
-    lo = np.flatnonzero(a > math.radians(1.0) if name in ("roll", "pitch", "yaw") else a > 0.02)
-    hi = np.flatnonzero(a > math.radians(30.0) if name in ("roll", "pitch", "yaw") else a > 0.6)
+    a = dev[name]
+    # the swing, not the in-beat rocking: a moving average over one wingbeat (rows come at the control rate)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    k = max(1, int(round(1.0 / (beat_hz * dt))))
+    sm = np.convolve(a, np.ones(k) / k, mode="same") if len(a) > k else a
+    big = math.radians(2.0)
+    ext = []
+    for i in range(1, len(sm) - 1):
+        if abs(sm[i]) > big and (sm[i] - sm[i - 1]) * (sm[i + 1] - sm[i]) <= 0 and sm[i] != sm[i - 1]:
+            if ext and np.sign(sm[ext[-1]]) == np.sign(sm[i]):  # the same swing: keep its largest point
+                if abs(sm[i]) > abs(sm[ext[-1]]):
+                    ext[-1] = i
+            else:
+                ext.append(i)
+    a = sm
+    if len(ext) >= 3:
+        te = t[ext]
+        period = 2.0 * float(np.mean(np.diff(te)))
+        ratios = [abs(a[ext[k + 2]]) / abs(a[ext[k]]) for k in range(len(ext) - 2)]
+        growth = float(np.exp(np.mean(np.log(ratios))))  # per period
+        return {"mode": name, "method": "extrema", "period_s": period,
+                "doubling_s": period * math.log(2) / math.log(growth) if growth > 1 else None,
+                "extrema_s": [float(v) for v in te], "extrema_deg": [float(np.degrees(a[i])) for i in ext]}
+    m = np.abs(a)
+    lo = np.flatnonzero(m > math.radians(1.0))
+    hi = np.flatnonzero(m > math.radians(30.0))
     i0 = int(lo[0]) if lo.size else 0
-    i1 = int(hi[0]) if hi.size and hi[0] > i0 + 2 else len(a) - 1
+    i1 = int(hi[0]) if hi.size and hi[0] > i0 + 2 else len(m) - 1
     if i1 <= i0 + 2:
-        return {"mode": name, "doubling_s": None}
-    rate = float(np.polyfit(t[i0:i1 + 1], np.log(np.maximum(a[i0:i1 + 1], 1e-12)), 1)[0])
-    return {"mode": name, "doubling_s": math.log(2) / rate if rate > 0 else None,
+        return {"mode": name, "method": "log-linear fit", "doubling_s": None}
+    rate = float(np.polyfit(t[i0:i1 + 1], np.log(np.maximum(m[i0:i1 + 1], 1e-12)), 1)[0])
+    return {"mode": name, "method": "log-linear fit", "doubling_s": math.log(2) / rate if rate > 0 else None,
             "fit_from_s": float(t[i0]), "fit_to_s": float(t[i1])}
 
 
