@@ -68,6 +68,9 @@ def test_compiled_step_equals_the_reference(name):
                  (sr.wake.x, sf.wake.x), (sr.wake.z, sf.wake.z), (sr.sc, sf.sc), (sr.hist, sf.hist)):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12 * max(1.0, float(np.abs(a).max())))
     np.testing.assert_array_equal(sr.wake.meta, sf.wake.meta)
+    for st in (sr, sf):  # the strip-major mirror the compiled sum reads is the filaments, transposed
+        np.testing.assert_array_equal(st.wake.gamma_t, st.wake.gamma.transpose(0, 2, 1))
+        np.testing.assert_array_equal(st.wake.x_t, st.wake.x.transpose(0, 2, 1))
 
 
 def test_compiled_step_merges_a_full_shedding_buffer_like_the_reference():

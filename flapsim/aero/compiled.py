@@ -115,7 +115,7 @@ def _bin(bx, bg, L, m, n, g_out, x_out):
 
 
 @_jit
-def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, meta, bx, bg, bz, time):
+def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
     """WingAero._finish_stroke and SecondaryWake.finish_stroke: u_i (eq. 118, errata A9), drop u_i T/2 (A8)."""
     duration = time - sc[_TREV]
     hist[0, :] = hist[1, :]
@@ -156,6 +156,9 @@ def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, meta, bx, bg, b
         _bin(bx, bg, L, wg.shape[1], n, wg[slot], wxv[slot])
         for i in range(n):
             wzv[slot, 0, i] = bz[i] / meta[_BW] - drop
+            for j in range(wg.shape[1]):
+                wgt[slot, i, j] = wg[slot, j, i]
+                wxt[slot, i, j] = wxv[slot, j, i]
         meta[_HEAD] = (slot + 1) % K
         meta[_COUNT] = min(meta[_COUNT] + 1.0, float(K))
     meta[_LEN] = 0.0
@@ -236,10 +239,26 @@ def _advance(x, u_prev, A, rate, i, u, ds):
     return y
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+def _filament_sums(g, xv, x, c):
+    """sum_j g_j / ((x - x_j)^2 + c) and sum_j g_j (x - x_j) / ((x - x_j)^2 + c) over one filament's bins.
+
+    Contiguous bins and fastmath (reassociated sums) let LLVM vectorise the division, ~2x faster than the
+    strided scalar loop; the sums then differ from the reference's order by round-off only."""
+    sq = 0.0
+    sx = 0.0
+    for j in range(g.shape[0]):
+        dx = x - xv[j]
+        q = g[j] / (dx * dx + c)
+        sq += q
+        sx += q * dx
+    return sq, sx
+
+
 @_jit
 def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
               sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev, gamma_prev,
-              wg, wxv, wzv, meta, bx, bg, bz,
+              wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz,
               u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
               out, total, w_N):
     """One step of WingAero.step (reference: flapsim.aero.model).  Writes ``out`` (6, 3, n) (component loads
@@ -268,7 +287,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         d = 0.0 if abs(dx) <= 1e-12 * cfg[CFG_R] else (1.0 if dx > 0.0 else -1.0)
         if d != 0.0 and sc[_DIR] != 0.0 and d != sc[_DIR]:
             reversal = 1
-            _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, meta, bx, bg, bz, time)
+            _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time)
         if d != 0.0:
             sc[_DIR] = d
     sc[_XREF] = x_ref
@@ -347,14 +366,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             wz = 0.0
             for k in range(count):
                 dz = zl - wzv[k, 0, i]
-                c = dz * dz + d2
-                sq = 0.0
-                sx = 0.0
-                for j in range(wg.shape[1]):
-                    dxv = xl - wxv[k, j, i]
-                    q = wg[k, j, i] / (dxv * dxv + c)
-                    sq += q
-                    sx += q * dxv
+                sq, sx = _filament_sums(wgt[k, i], wxt[k, i], xl, dz * dz + d2)
                 wx -= sq * dz
                 wz += sx
             wx /= TWO_PI  # wake.induced_velocity: Gamma/(2 pi) (-(z - zv), x - xv) / (d^2 + delta^2)

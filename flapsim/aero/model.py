@@ -617,7 +617,8 @@ class WingAero:
         wk = state.wake
         args = (self._cfg, self._geo, state.wagner._A, state.wagner._b, state.kussner._A, state.kussner._b,
                 state.sc, state.hist, state.wagner.x, state.wagner.u_prev, state.kussner.x, state.kussner.u_prev,
-                state.s, state.speed_prev, state.gamma_prev, wk.gamma, wk.x, wk.z, wk.meta, wk._bx, wk._bg, wk._bz)
+                state.s, state.speed_prev, state.gamma_prev, wk.gamma, wk.x, wk.z, wk.gamma_t, wk.x_t, wk.meta, wk._bx,
+                wk._bg, wk._bz)
         state.__dict__["_kernel_args"] = (self, args)
         return args
 

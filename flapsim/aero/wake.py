@@ -94,6 +94,9 @@ class SecondaryWake:
         self.gamma = np.zeros((int(n_strokes), self.n_bins, self.n))
         self.x = np.zeros_like(self.gamma)
         self.z = np.zeros((int(n_strokes), 1, self.n))
+        # the same filaments strip-major, (stroke, strip, bin): the compiled step's vectorised sum reads these
+        self.gamma_t = np.zeros((int(n_strokes), self.n, self.n_bins))
+        self.x_t = np.zeros_like(self.gamma_t)
         # counters in one array, shared with the compiled step (flapsim.aero.compiled):
         # filaments held, next ring slot, buffered shedding events, summed shedding weight
         self.meta = np.zeros(4)
@@ -130,6 +133,8 @@ class SecondaryWake:
     def reset(self) -> None:
         self.gamma[:] = 0.0
         self.x[:] = 0.0
+        self.gamma_t[:] = 0.0
+        self.x_t[:] = 0.0
         self.z[:] = 0.0
         self.meta[:] = 0.0
         self._bz[:] = 0.0
@@ -137,7 +142,8 @@ class SecondaryWake:
     @property
     def nbytes(self) -> int:
         """Memory held by the wake arrays, bytes (constant over a run)."""
-        return sum(a.nbytes for a in (self.gamma, self.x, self.z, self._bx, self._bg, self._bz))
+        return sum(a.nbytes for a in (self.gamma, self.x, self.z, self.gamma_t, self.x_t, self._bx, self._bg,
+                                       self._bz))
 
     # -- shedding -----------------------------------------------------------
     def shed(self, x_te: np.ndarray, z_te: np.ndarray, d_gamma: np.ndarray) -> None:
@@ -181,6 +187,8 @@ class SecondaryWake:
             slot = self.head
             self.gamma[slot] = g
             self.x[slot] = xm
+            self.gamma_t[slot] = g.T
+            self.x_t[slot] = xm.T
             self.z[slot, 0] = self._bz / self._bw - drop
             self.head = (slot + 1) % self.gamma.shape[0]
             self.count = min(self.count + 1, self.gamma.shape[0])

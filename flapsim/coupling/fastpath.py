@@ -24,7 +24,7 @@ OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS = 0, 1, 2, 4
 def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, dt,
               p_body, E_body, up_local, e_ref, uN_prev, bd_prev,
               cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev, gamma_prev,
-              wg, wxv, wzv, meta, bx, bg, bz,
+              wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz,
               u_P, u_N, bd, uNd, bdd, beta, P, vec, ang, wrench, out, total, w_N):
     """One accepted step of one wing.  Returns a bit set of REVERSAL, BAD_KINEMATICS, BAD_LOADS.
 
@@ -100,7 +100,7 @@ def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, d
     vec[4, 0], vec[4, 1], vec[4, 2] = H0, H1, H2
     ang[0], ang[1], ang[2] = theta, psi, b_ang
     status = aero_step(cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev,
-                       gamma_prev, wg, wxv, wzv, meta, bx, bg, bz, u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
+                       gamma_prev, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
                        out, total, w_N)
     # wrench: sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s, arm from the body's COM
     sN = sP = sM = 0.0
@@ -141,10 +141,13 @@ def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, d
 #: :func:`_owners`, shape from :func:`_shape`.
 SLOTS = ("cfg", "geo", "A_w", "b_w", "A_k", "b_k", "p_body", "E_body", "up", "e_ref",
          "sc", "hist", "wag_x", "wag_u", "kus_x", "kus_u", "s", "speed_prev", "gamma_prev",
-         "wg", "wxv", "wzv", "meta", "bx", "bg", "bz", "uN_prev", "bd_prev",
+         "wg", "wxv", "wzv", "wgt", "wxt", "meta", "bx", "bg", "bz", "uN_prev", "bd_prev",
          "kin", "P", "vec", "ang", "wrench", "out", "total", "w_N")
 _HEAD = ("n", "kw", "kk", "K", "M", "cap", "body", "root", "up_body")
 _NH = len(_HEAD)
+(_CFG, _GEO, _AW, _BW, _AK, _BK, _PBODY, _EBODY, _UP, _EREF, _SC, _HIST, _WAGX, _WAGU, _KUSX, _KUSU, _S, _SPEED,
+ _GPREV, _WG, _WXV, _WZV, _WGT, _WXT, _META, _BX, _BG, _BZ, _UNPREV, _BDPREV, _KIN, _P, _VEC, _ANG, _WRENCH, _OUT,
+ _TOTAL, _WN) = range(len(SLOTS))
 
 
 def _owners(w):
@@ -154,7 +157,8 @@ def _owners(w):
             (st.kussner, "_b"), (w, "p_body"), (w, "E_body"), (w, "up_local"), (w, "e_ref"),
             (st, "sc"), (st, "hist"), (st.wagner, "x"), (st.wagner, "u_prev"), (st.kussner, "x"),
             (st.kussner, "u_prev"), (st, "s"), (st, "speed_prev"), (st, "gamma_prev"),
-            (st.wake, "gamma"), (st.wake, "x"), (st.wake, "z"), (st.wake, "meta"), (st.wake, "_bx"),
+            (st.wake, "gamma"), (st.wake, "x"), (st.wake, "z"), (st.wake, "gamma_t"), (st.wake, "x_t"),
+            (st.wake, "meta"), (st.wake, "_bx"),
             (st.wake, "_bg"), (st.wake, "_bz"), (w, "u_N_prev"), (w, "beta_dot_prev"),
             (w, "kin"), (o, "_P"), (o, "_vec"), (o, "_ang"), (o, "_wrench"), (w, "loads_buf"), (w, "total_buf"),
             (w, "w_N_buf")]
@@ -207,25 +211,27 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, b
         L = layout[k]
         n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
         o = L[_NH:]
-        kin = _v(buf, o[28], 6 * n).reshape((6, n))
+        kin = _v(buf, o[_KIN], 6 * n).reshape((6, n))
         status[k] = wing_step(
             xpos, xmat, cvel, subtree_com, xipos, L[6], L[7], L[8], wind, dt,
-            _v(buf, o[6], n * 3).reshape((n, 3)), _v(buf, o[7], 9).reshape((3, 3)), _v(buf, o[8], 3),
-            _v(buf, o[9], 3), _v(buf, o[26], n), _v(buf, o[27], n),
-            _v(buf, o[0], o[1] - o[0]), _v(buf, o[1], 8 * n).reshape((8, n)),
-            _v(buf, o[2], kw), _v(buf, o[3], kw), _v(buf, o[4], kk), _v(buf, o[5], kk),
-            _v(buf, o[10], o[11] - o[10]), _v(buf, o[11], 8).reshape((2, 4)),
-            _v(buf, o[12], n * kw).reshape((n, kw)), _v(buf, o[13], n),
-            _v(buf, o[14], n * kk).reshape((n, kk)), _v(buf, o[15], n),
-            _v(buf, o[16], n), _v(buf, o[17], n), _v(buf, o[18], n),
-            _v(buf, o[19], K * M * n).reshape((K, M, n)), _v(buf, o[20], K * M * n).reshape((K, M, n)),
-            _v(buf, o[21], K * n).reshape((K, 1, n)), _v(buf, o[22], 4),
-            _v(buf, o[23], cap * n).reshape((cap, n)), _v(buf, o[24], cap * n).reshape((cap, n)), _v(buf, o[25], n),
+            _v(buf, o[_PBODY], n * 3).reshape((n, 3)), _v(buf, o[_EBODY], 9).reshape((3, 3)), _v(buf, o[_UP], 3),
+            _v(buf, o[_EREF], 3), _v(buf, o[_UNPREV], n), _v(buf, o[_BDPREV], n),
+            _v(buf, o[_CFG], o[_GEO] - o[_CFG]), _v(buf, o[_GEO], 8 * n).reshape((8, n)),
+            _v(buf, o[_AW], kw), _v(buf, o[_BW], kw), _v(buf, o[_AK], kk), _v(buf, o[_BK], kk),
+            _v(buf, o[_SC], o[_HIST] - o[_SC]), _v(buf, o[_HIST], 8).reshape((2, 4)),
+            _v(buf, o[_WAGX], n * kw).reshape((n, kw)), _v(buf, o[_WAGU], n),
+            _v(buf, o[_KUSX], n * kk).reshape((n, kk)), _v(buf, o[_KUSU], n),
+            _v(buf, o[_S], n), _v(buf, o[_SPEED], n), _v(buf, o[_GPREV], n),
+            _v(buf, o[_WG], K * M * n).reshape((K, M, n)), _v(buf, o[_WXV], K * M * n).reshape((K, M, n)),
+            _v(buf, o[_WZV], K * n).reshape((K, 1, n)),
+            _v(buf, o[_WGT], K * n * M).reshape((K, n, M)), _v(buf, o[_WXT], K * n * M).reshape((K, n, M)),
+            _v(buf, o[_META], 4),
+            _v(buf, o[_BX], cap * n).reshape((cap, n)), _v(buf, o[_BG], cap * n).reshape((cap, n)), _v(buf, o[_BZ], n),
             kin[0], kin[1], kin[2], kin[3], kin[4], kin[5],
-            _v(buf, o[29], n * 3).reshape((n, 3)), _v(buf, o[30], 15).reshape((5, 3)), _v(buf, o[31], 3),
-            _v(buf, o[32], 6), _v(buf, o[33], 18 * n).reshape((6, 3, n)), _v(buf, o[34], 3 * n).reshape((3, n)),
-            _v(buf, o[35], n))
-        wrench = _v(buf, o[32], 6)
+            _v(buf, o[_P], n * 3).reshape((n, 3)), _v(buf, o[_VEC], 15).reshape((5, 3)), _v(buf, o[_ANG], 3),
+            _v(buf, o[_WRENCH], 6), _v(buf, o[_OUT], 18 * n).reshape((6, 3, n)),
+            _v(buf, o[_TOTAL], 3 * n).reshape((3, n)), _v(buf, o[_WN], n))
+        wrench = _v(buf, o[_WRENCH], 6)
         ok = (status[k] & (BAD_KINEMATICS | BAD_LOADS)) == 0
         for j in range(6):
             xfrc_applied[L[6], j] = wrench[j] if ok else 0.0
