@@ -239,12 +239,13 @@ def _advance(x, u_prev, A, rate, i, u, ds):
     return y
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
 def _filament_sums(g, xv, x, c):
     """sum_j g_j / ((x - x_j)^2 + c) and sum_j g_j (x - x_j) / ((x - x_j)^2 + c) over one filament's bins.
 
-    Contiguous bins and fastmath (reassociated sums) let LLVM vectorise the division, ~2x faster than the
-    strided scalar loop; the sums then differ from the reference's order by round-off only."""
+    Contiguous bins and reassociated sums let LLVM vectorise the division, ~2x faster than the strided
+    scalar loop; the sums then differ from the reference's order by round-off only.  The fast-math flags
+    exclude no-NaN/no-inf, so that a non-finite value still propagates to the checks of the step."""
     sq = 0.0
     sx = 0.0
     for j in range(g.shape[0]):
