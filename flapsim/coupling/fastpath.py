@@ -171,7 +171,7 @@ class Arena:
     views, so the numpy code and the user see the very arrays the kernel writes.
     """
 
-    def __init__(self, wings):
+    def __init__(self, wings, status=None):
         owners = [_owners(w) for w in wings]
         sizes = [[int(np.asarray(getattr(obj, attr)).size) for obj, attr in row] for row in owners]
         total = sum(sum(r) for r in sizes)
@@ -189,14 +189,16 @@ class Arena:
                 setattr(obj, attr, view)
                 self.layout[k, _NH + j] = pos
                 pos += size
-        self.status = np.zeros(len(wings), dtype=np.int64)
+        self.status = np.zeros(len(wings), dtype=np.int64) if status is None else status
 
-    def step(self, xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt) -> np.ndarray:
-        """Step every wing and write its wrench into ``xfrc_applied`` (zero where the step failed); returns each
-        wing's status bits (see :func:`wing_step`)."""
-        session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, self.buffer, self.layout,
-                     self.status)
-        return self.status
+    def step(self, xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs, stab_inertia,
+             stab_torque, have_prev, wind, dt) -> int:
+        """Step every wing and write its wrench into ``xfrc_applied`` (zero where the step failed); each wing's
+        status bits (see :func:`wing_step`) go to ``status``; returns their OR (a Python int: 0 most steps).
+        Also the added-mass stabiliser's cancelling torque: ``stab_torque = stab_inertia * qacc[stab_dofs]``
+        (0 without a previous step), written to ``qfrc_applied[stab_dofs]`` (see session.Aerodynamics)."""
+        return session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs,
+                            stab_inertia, stab_torque, have_prev, wind, dt, self.buffer, self.layout, self.status)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -205,8 +207,14 @@ def _v(buf, o, size):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, buf, layout, status):
-    """:func:`wing_step` for every wing of an :class:`Arena`, each wrench written to its body's xfrc_applied row."""
+def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs, stab_inertia,
+                 stab_torque, have_prev, wind, dt, buf, layout, status):
+    """:func:`wing_step` for every wing of an :class:`Arena`, each wrench written to its body's xfrc_applied row;
+    returns the OR of the wings' status bits.  Writes the stabiliser's torque first (from last step's qacc)."""
+    for j in range(stab_dofs.shape[0]):
+        stab_torque[j] = stab_inertia[j] * qacc[stab_dofs[j]] if have_prev else 0.0
+        qfrc_applied[stab_dofs[j]] = stab_torque[j]
+    any_status = 0
     for k in range(layout.shape[0]):
         L = layout[k]
         n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
@@ -235,3 +243,5 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, wind, dt, b
         ok = (status[k] & (BAD_KINEMATICS | BAD_LOADS)) == 0
         for j in range(6):
             xfrc_applied[L[6], j] = wrench[j] if ok else 0.0
+        any_status |= status[k]
+    return any_status

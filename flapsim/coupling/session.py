@@ -50,6 +50,7 @@ MIN_STEPS_PER_WINGBEAT = 200
 
 
 fastpath = None  # flapsim.coupling.fastpath, imported with the first compiled session (numba)
+fastpath_REVERSAL = 1  # the status bit of a stroke reversal (= fastpath.REVERSAL, without importing numba)
 
 
 class NonFiniteForceError(FloatingPointError):
@@ -78,21 +79,33 @@ class WingState:
         A stroke reversal happened at the last step.
     """
 
-    def __init__(self, n: int = 0):
+    def __init__(self, n: int = 0, status=None, index: int = 0, counter=None):
         self._wrench = np.zeros(6)
         self._P = np.zeros((n, 3))
         self._vec = np.zeros((5, 3))  # normal, chord, span, up, stroke direction
         self._ang = np.zeros(3)  # theta, psi, beta
-        self.reversal = False
+        # the session's per-wing status bits (fastpath.REVERSAL, ...) and its accepted-step counter
+        self._status = np.zeros(1, dtype=np.int64) if status is None else status
+        self._index = index
+        self._counter = np.zeros(1, dtype=np.int64) if counter is None else counter
         self._loads: WingLoads | None = None
+        self._loads_step = -1
         self._make_loads: Callable[[], WingLoads] | None = None
-        self._stepped = False
         self._arrays = (None, None)  # (component loads (6, 3, n), total (3, n)) of the last step, not copied
 
     @property
+    def _stepped(self) -> bool:
+        return bool(self._counter[0] > 0)
+
+    @property
+    def reversal(self) -> bool:
+        return bool(self._status[self._index] & 1)
+
+    @property
     def loads(self) -> WingLoads | None:
-        if self._loads is None and self._make_loads is not None and self._stepped:
-            self._loads = self._make_loads()
+        step = int(self._counter[0])
+        if self._make_loads is not None and step > 0 and self._loads_step != step:
+            self._loads, self._loads_step = self._make_loads(), step
         return self._loads
 
     force = property(lambda self: self._wrench[:3].copy())
@@ -122,7 +135,8 @@ class WingState:
 class _Wing:
     """One declared wing bound to its model: geometry resolved once, state carried."""
 
-    def __init__(self, decl: WingDeclaration, model: mujoco.MjModel, rho: float, config: AeroConfig, backend: str):
+    def __init__(self, decl: WingDeclaration, model: mujoco.MjModel, rho: float, config: AeroConfig, backend: str,
+                 status=None, index: int = 0, counter=None):
         self.decl = decl
         self.name = decl.name
         self.body = decl.body_id
@@ -139,7 +153,7 @@ class _Wing:
         self.u_N_prev = np.zeros(n)
         self.beta_dot_prev = np.zeros(n)
         self.e_ref = None  # reference radial direction in the up-body frame (stroke angle 0)
-        self.out = WingState(n)
+        self.out = WingState(n, status, index, counter)
         # buffers of the compiled step: strip kinematics, loads
         self.kin = np.zeros((6, n))  # u_P, u_N, beta_dot, u_N_dot, beta_ddot, beta
         self.loads_buf = np.zeros((len(COMPONENT_NAMES), 3, n))
@@ -202,7 +216,10 @@ class Aerodynamics:
         self.config = AeroConfig() if config is None else config
         model.opt.density = 0.0
         model.opt.viscosity = 0.0
-        self.wings = [_Wing(d, model, self.rho, self.config, backend) for d in decls]
+        self._status = np.zeros(max(len(decls), 1), dtype=np.int64)  # per-wing status bits of the last step
+        self._counter = np.zeros(1, dtype=np.int64)  # accepted steps since the last reset (for lazy loads)
+        self.wings = [_Wing(d, model, self.rho, self.config, backend, self._status, k, self._counter)
+                      for k, d in enumerate(decls)]
         for w in self.wings:
             w.make_loads = (lambda w=w: self._loads_from_buffers(w))
         self.backend = self.wings[0].aero.backend if self.wings else resolve_backend(backend)
@@ -223,7 +240,7 @@ class Aerodynamics:
         self._init_reference()
         self._arena = None
         if self.backend == "compiled":
-            self._arena = fastpath.Arena(self.wings)  # every array the kernel touches, in one buffer
+            self._arena = fastpath.Arena(self.wings, status=self._status)  # every array the kernel touches
             for w in self.wings:
                 w.state.__dict__.pop("_kernel_args", None)
                 w.out._make_loads, w.out._arrays = w.make_loads, (w.loads_buf, w.total_buf)
@@ -357,17 +374,17 @@ class Aerodynamics:
             mujoco.mj_comPos(self.model, data)
             mujoco.mj_comVel(self.model, data)
         dt = 0.0 if tc is None else t - tc
-        if self._stab_dofs.size:
-            # cancel the artificial inertia with last step's acceleration (0 after a reset)
+        if self._stab_dofs.size and self._arena is None:
+            # cancel the artificial inertia with last step's acceleration (0 after a reset); the compiled
+            # step does this itself
             self._stab_torque = self._stab_inertia * (data.qacc[self._stab_dofs] if tc is not None else 0.0)
+        self._have_prev = tc is not None
         self._advance(data, t, dt)
         self._t_commit = t
         # inside mj_step with RK4 three stage calls follow (t+h/2, t+h/2, t+h); without a callback none do
         self._pending_stages = 3 if (self._rk4 and _in_callback) else 0
         if self._arena is None:
-            self._write(data)
-        elif self._stab_dofs.size:  # the compiled step has written the wrenches
-            data.qfrc_applied[self._stab_dofs] = self._stab_torque
+            self._write(data)  # (the compiled step has written the wrenches and the stabiliser's torque)
         for fn in self._observers:
             fn(self, data)
 
@@ -392,26 +409,26 @@ class Aerodynamics:
             results = [self._wing_step_reference(w, data, t, dt) for w in self.wings]
             for w, wrench in zip(self.wings, results):
                 w.out._wrench[:] = wrench
+            self._any_status = int(self._status.any())
         self.steps += 1
-        if not self._warned_resolution and any(w.out.reversal for w in self.wings):
+        self._counter[0] += 1  # never reset: it keys the wings' lazily built loads
+        if not self._warned_resolution and self._any_status:
             self._check_resolution(t)
 
     def _step_compiled(self, data, t: float, dt: float) -> None:
         views = self._views
         if views is None or views[0] is not data:
             views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos,
-                                          data.xfrc_applied))
-        status = self._arena.step(*views[1], self._wind_now, dt)
-        for w, st in zip(self.wings, status):
-            o = w.out
-            o._loads = None
-            o.reversal = bool(st & fastpath.REVERSAL)
-            if st & fastpath.BAD_KINEMATICS:
-                raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
-            o._stepped = True
-            if st & fastpath.BAD_LOADS:
-                o._wrench[:] = 0.0
-                self._raise_non_finite(w, w.loads_buf, t)
+                                          data.xfrc_applied, data.qacc, data.qfrc_applied, self._stab_dofs,
+                                          self._stab_inertia, self._stab_torque))
+        self._any_status = self._arena.step(*views[1], self._have_prev, self._wind_now, dt)
+        if self._any_status:  # a reversal, or a failure to report
+            for w, st in zip(self.wings, self._status):
+                if st & fastpath.BAD_KINEMATICS:
+                    raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
+                if st & fastpath.BAD_LOADS:
+                    w.out._wrench[:] = 0.0
+                    self._raise_non_finite(w, w.loads_buf, t)
 
     def _loads_from_buffers(self, w: _Wing) -> WingLoads:
         st, o = w.state, w.out
@@ -477,7 +494,8 @@ class Aerodynamics:
             self._raise_non_finite(w, loads.array, t)
         w.u_N_prev[:] = u_N
         w.beta_dot_prev[:] = beta_dot
-        o._loads, o._make_loads, o._stepped, o.reversal = loads, None, True, loads.reversal
+        o._loads, o._make_loads = loads, None
+        self._status[self.wings.index(w)] = fastpath_REVERSAL if loads.reversal else 0
         o._arrays = (loads.array, loads._total)
         o._P[:] = P
         o._vec[:] = (E_n, E_c, E_s, up, H)
