@@ -199,7 +199,12 @@ def cmd_hover(args) -> int:
     if "open_loop_growth" in s:
         g = s["open_loop_growth"]
         dbl = f"{g['doubling_s']:.3f} s" if g.get("doubling_s") else "n/a"
-        print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl}")
+        if g.get("method") == "extrema":
+            print(f"open loop (feedback off after {sc.open_loop_after_s:g} s): the {g['mode']} motion swings with period "
+                  f"{g['period_s']:.2f} s; its amplitude doubles every {dbl} (from the swings' extrema)")
+        else:
+            print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl} "
+                  "(log-linear fit from 1 to 30 deg)")
     print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else ""))
     return 0
 
