@@ -300,3 +300,14 @@ def test_scenario_files_are_parsed_not_executed(tmp_path):
         scenario_mod.load(broken)
     with pytest.raises(scenario_mod.ScenarioError, match="no scenario file"):
         scenario_mod.load("nonexistent")
+
+
+def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
+    from flapsim.cli import main
+
+    assert main(["hover", "open_loop", "--seconds", "3.5"]) == 0
+    out = capsys.readouterr().out
+    assert "[controller: FreezeAfter]" in out
+    assert "swings with period" in out and "from the swings' extrema" in out
+    assert main(["hover", "no_such_scenario"]) == 2
+    assert "no scenario file" in capsys.readouterr().err
