@@ -53,6 +53,23 @@ fastpath = None  # flapsim.coupling.fastpath, imported with the first compiled s
 fastpath_REVERSAL = 1  # the status bit of a stroke reversal (= fastpath.REVERSAL, without importing numba)
 
 
+_ANNOUNCED = False
+
+
+def _announce_compilation() -> None:
+    """Say so once per process if numba has no cached kernels yet (the first call then compiles for ~15 s)."""
+    global _ANNOUNCED
+    if _ANNOUNCED:
+        return
+    _ANNOUNCED = True
+    from pathlib import Path
+
+    cache = Path(__file__).resolve().parent.parent / "aero" / "__pycache__"
+    if not any(cache.glob("compiled.aero_step-*.nbi")):
+        print("flapsim: compiling the aerodynamics kernels for this machine (once, about 15 s; cached in "
+              f"{cache})", file=sys.stderr, flush=True)
+
+
 class NonFiniteForceError(FloatingPointError):
     """A wing's force or wake state became NaN or infinite."""
 
@@ -227,6 +244,8 @@ class Aerodynamics:
         if self.backend == "compiled":
             global fastpath
             from . import fastpath
+
+            _announce_compilation()
         self._wind = wind
         self._steady_wind = None
         self._wind_now = self._wind_at(0.0)
