@@ -64,8 +64,10 @@ def _announce_compilation() -> None:
     _ANNOUNCED = True
     from pathlib import Path
 
-    cache = Path(__file__).resolve().parent.parent / "aero" / "__pycache__"
-    if not any(cache.glob("compiled.aero_step-*.nbi")):
+    kernel = fastpath.session_step.py_func
+    cache = Path(kernel.__code__.co_filename).resolve().parent / "__pycache__"
+    index = f"fastpath.session_step-{kernel.__code__.co_firstlineno}.py{sys.version_info[0]}{sys.version_info[1]}.nbi"
+    if not (cache / index).exists():
         print("flapsim: compiling the aerodynamics kernels for this machine (once, about 15 s; cached in "
               f"{cache})", file=sys.stderr, flush=True)
 
