@@ -2,7 +2,6 @@
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -10,7 +9,7 @@ from flapsim import AeroConfig, Components, Planform, StripKinematics, Wing, Win
 from flapsim.aero import strip as S
 from flapsim.aero.model import WagnerDirection
 from flapsim.aero.wake import SecondaryWake
-from flapsim.coupling import Aerodynamics, NonFiniteForceError
+from flapsim.coupling import NonFiniteForceError
 
 WING = Wing.from_planform(Planform.drosophila(R=0.25), 12, r_inactive=0.06)
 
@@ -101,16 +100,7 @@ def _hummingbird(backend):
     from flapsim.hover.vehicle import Hummingbird
     from flapsim.hover.wingbeat import WingbeatCommand
 
-    v = Hummingbird()
-    # rebind with the requested backend (the stabiliser's armature is added once per model)
-    m = mujoco.MjModel.from_xml_path(str(v.model_file))
-    v.model, v.data = m, mujoco.MjData(m)
-    from flapsim.coupling.servos import JointServos
-
-    v.servos = JointServos(m, {f"{j}_{s}": (s, k) for s in ("left", "right")
-                               for k, j in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch"))},
-                           keyframe=m.key("hover").id)
-    v.aero = Aerodynamics(m, backend=backend, wind=lambda t: np.array([0.3 * math.sin(40 * t), 0.0, -0.2]))
+    v = Hummingbird(backend=backend, wind=lambda t: np.array([0.3 * math.sin(40 * t), 0.0, -0.2]))
     v.reset(WingbeatCommand(), rpy=(0.05, -0.1, 0.2), velocity=(0.1, 0.0, 0.05))
     return v
 

@@ -23,6 +23,8 @@ import math
 import numba
 import numpy as np
 
+from .model import _SCALARS
+
 __all__ = ["pack_config", "pack_geometry", "aero_step", "CFG", "GEO"]
 
 PI = math.pi
@@ -37,9 +39,16 @@ CFG = {name: i for i, name in enumerate((
 #: Rows of the packed per-strip geometry (see :func:`pack_geometry`).
 GEO = {name: i for i, name in enumerate(("r", "b", "a", "sweep", "te_arm", "le_arm", "delta", "dr"))}
 
-# WakeState.sc slots (flapsim.aero.model._SCALARS) and SecondaryWake.meta slots
-_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN = range(11)
-_COUNT, _HEAD, _LEN, _BW = range(4)
+CFG_RHO, CFG_KF, CFG_PP, CFG_WP = CFG["rho"], CFG["kutta_fraction"], CFG["polhamus_point"], CFG["wake_point"]
+CFG_EXACT, CFG_TURN, CFG_VERT, CFG_POL = CFG["suction_exact"], CFG["turn"], CFG["vertical"], CFG["polhamus_on"]
+CFG_DOWNWASH, CFG_RIN, CFG_R, CFG_REF = CFG["downwash_fixed"], CFG["r_in"], CFG["R"], CFG["ref"]
+CFG_ON = CFG["on_quasi_steady"]
+
+# WakeState.sc slots, in the order WakeState defines them, and SecondaryWake.meta slots
+_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN = (
+    _SCALARS.index(n) for n in ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
+                                "lift_impulse", "theta_min", "theta_max", "hist_n"))
+_COUNT, _HEAD, _LEN, _BW = range(4)  # SecondaryWake.meta: count, head, _len, _bw
 
 
 def pack_config(aero) -> np.ndarray:
@@ -176,11 +185,6 @@ def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta,
     sc[_TMIN] = math.inf
     sc[_TMAX] = -math.inf
 
-
-CFG_RHO, CFG_KF, CFG_PP, CFG_WP = CFG["rho"], CFG["kutta_fraction"], CFG["polhamus_point"], CFG["wake_point"]
-CFG_EXACT, CFG_TURN, CFG_VERT, CFG_POL = CFG["suction_exact"], CFG["turn"], CFG["vertical"], CFG["polhamus_on"]
-CFG_DOWNWASH, CFG_RIN, CFG_R, CFG_REF = CFG["downwash_fixed"], CFG["r_in"], CFG["R"], CFG["ref"]
-CFG_ON = CFG["on_quasi_steady"]
 
 
 @_jit

@@ -320,9 +320,7 @@ class FreezeAfter:
     def update(self, r: Reading, sp: Setpoint) -> WingbeatCommand:
         if self._t0 is None:
             self._t0 = r.t
-        if self._frozen is None or r.t - self._t0 < self.t_off:
-            cmd = self.inner.update(r, sp)
-            if r.t - self._t0 < self.t_off or self._frozen is None:
-                self._frozen = cmd
+        if self._frozen is None or r.t - self._t0 < self.t_off:  # still flying under feedback
+            self._frozen = self.inner.update(r, sp)
         self.last = getattr(self.inner, "last", {})
         return self._frozen

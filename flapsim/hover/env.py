@@ -46,9 +46,8 @@ from dm_env import specs
 
 from ..aero import AeroConfig
 from ..coupling import DmControlHook
-from ..coupling.servos import JointServos
 from ..paths import model_path
-from .vehicle import KEYFRAME, SIDES, TORSO, VARIANTS, release
+from .vehicle import KEYFRAME, TORSO, VARIANTS, drive, flap_held, place_wings, release, servos_for
 from .wingbeat import LIMITS, ModulatedWingbeat, WingbeatCommand
 
 __all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
@@ -190,18 +189,12 @@ class HoverTask(composer.Task):
         m = physics.model.ptr
         if self._model_address == m._address:
             return
-        self._servos = JointServos(m, {f"{joint}_{side}": (side, key) for side in SIDES
-                                       for key, joint in (("theta", "stroke"), ("psi", "deviation"),
-                                                          ("beta", "pitch"))},
-                                   keyframe=m.key(KEYFRAME).id)
+        self._servos = servos_for(m)
         self._torso = m.body(TORSO).id
-        self._pitch_adr = {side: int(m.joint(f"pitch_{side}").qposadr[0]) for side in SIDES}
         self._model_address = m._address
 
     def _drive(self, physics) -> None:
-        targets = self.pattern(float(physics.data.time))
-        self._servos.apply(physics.data.ptr, {(side, key): targets[side][key] for side in SIDES
-                                              for key in targets[side]})
+        drive(self._servos, physics.data.ptr, self.pattern(float(physics.data.time)))
 
     def initialize_episode(self, physics, random_state):
         self._bind(physics)
@@ -222,18 +215,15 @@ class HoverTask(composer.Task):
         n_hold = int(round(o.hold_beats / tr.command.frequency / m.opt.timestep))
         d.time = -n_hold * m.opt.timestep
         self.pattern.reset(tr.command, t0=d.time)
-        targets = self.pattern(d.time)
-        for (side, key), adr in self._servos.qpos_addresses().items():
-            d.qpos[adr] = targets[side][key][0]
-        for side in SIDES:
-            d.qpos[self._pitch_adr[side]] = targets[side]["beta"][0]
+        place_wings(m, d, self._servos, self.pattern(d.time))
         self._hook.initialize_episode(physics, random_state)
-        hold_q = d.qpos[:7].copy()
-        for _ in range(n_hold):
+
+        def step():
             self._drive(physics)
             self._hook.before_substep(physics, random_state)
             mujoco.mj_step(m, d)
-            d.qpos[:7], d.qvel[:6] = hold_q, 0.0
+
+        flap_held(step, d, n_hold)
         d.time = 0.0  # (removes the round-off of the summed steps, far below the coupling's time tolerance)
         release(m, d, velocity=vel)
         self._previous = self.trim_action.copy()

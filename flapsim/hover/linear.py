@@ -245,14 +245,10 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
     d.qpos[:3] = np.array([0.0, 0.0, 0.3]) + dx[:3]
     d.qpos[3:7] = q
     mujoco.mj_forward(m, d)
-    hold = d.qpos[:7].copy()
-    h = m.opt.timestep
-    for _ in range(int(round(settle / command.frequency / h))):
-        vehicle.step()
-        d.qpos[:7], d.qvel[:6] = hold, 0.0
+    vehicle.hold(settle, command.frequency)
     vehicle.release(velocity=dx[3:6], angular_velocity=dx[9:12])
     x0 = _state(vehicle, R_trim)
-    for _ in range(int(round(beats / command.frequency / h))):
+    for _ in range(int(round(beats / command.frequency / m.opt.timestep))):
         vehicle.step()
     return x0, _state(vehicle, R_trim)
 
@@ -448,9 +444,10 @@ class LQRHover:
         # anti-windup: the integral is held within +- integral_limit_m_s
         xm = self.weights.integral_limit_m_s
         self._xi = np.clip(self._xi + e_p / self.rate_hz, -xm, xm)
+        cmd = self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True)))
         if self._queue.size:  # the command as applied (saturated), newest first
-            applied = np.array(self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True))).as_tuple()[:4])
-            applied -= np.array(self.trim.command.as_tuple()[:4])
-            self._queue = np.concatenate([applied, self._queue[:-len(CONTROLS)]])
+            m = len(CONTROLS)
+            applied = np.array(cmd.as_tuple()[:m]) - np.array(self.trim.command.as_tuple()[:m])
+            self._queue = np.concatenate([applied, self._queue[:-m]])
         self.last = {"state": x, "input": u}
-        return self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True)))
+        return cmd

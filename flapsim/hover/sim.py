@@ -116,10 +116,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     h = m.opt.timestep
     # as in the trim: the wings flap for whole wingbeats with the body held, so that the servos, the
     # passive hinges and the wake are on their periodic motion when the body is released
-    hold_q, hold_v = d.qpos[:7].copy(), d.qvel[:6].copy()
-    for _ in range(int(round(sc.hold_beats / tr.command.frequency / h))):
-        hb.step()
-        d.qpos[:7], d.qvel[:6] = hold_q, hold_v
+    hold_v = d.qvel[:6].copy()  # the scenario's start velocity, held while the wings settle
+    hb.hold(sc.hold_beats, tr.command.frequency, velocity=hold_v)
     hb.release(velocity=hold_v[:3], angular_velocity=hold_v[3:])
     t0 = float(d.time)
     mujoco.mj_forward(m, d)

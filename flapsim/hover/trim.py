@@ -91,13 +91,8 @@ def mean_wrench(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: f
     m, d = vehicle.model, vehicle.data
     vehicle.reset(command, rpy=(0.0, body_pitch, 0.0))
     hold_q = d.qpos[:7].copy()
-    h = m.opt.timestep
-    n_settle = int(round(settle / command.frequency / h))
-    n = int(round(beats / command.frequency / h))
-    for _ in range(n_settle):
-        vehicle.step()
-        d.qpos[:7] = hold_q
-        d.qvel[:6] = 0.0
+    n = int(round(beats / command.frequency / m.opt.timestep))
+    vehicle.hold(settle, command.frequency)
     if free:
         vehicle.release()  # zero total momentum, not a body at rest under flapping wings
 
@@ -139,27 +134,14 @@ def _with(cmd: WingbeatCommand, **changes) -> WingbeatCommand:
     return WingbeatCommand.saturated(**{**dataclasses.asdict(cmd), **changes})
 
 
-def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, settle: int = 6,
-          tol_force: float = 2e-3, max_iter: int = 8, progress=None) -> Trim:
-    """Trim ``vehicle`` for hover (see the module docstring).
+def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: int, settle: int, tol_force: float,
+            max_iter: int, progress) -> tuple:
+    """Newton's method on (amplitude, bias, body pitch) for zero mean F_z - weight, F_x and M_y.
 
-    ``settle`` wingbeats with the body held precede every evaluation (6: the
-    secondary wake holds all its remembered strokes, so the trim is that of
-    the periodic wake; its lift is 15 % lower on the actuated vehicle and 2.3
-    times lower on the passive one than after one wingbeat).  With ``settle``
-    > 1 the trim is continued from the one-wingbeat trim, which Newton's method
-    reaches from far more starts.  ``tol_force`` is the relative tolerance on
-    the force residuals (of the weight); the moment tolerance is that times
-    the weight times 1 cm.
+    Returns ``(command, body pitch, wrench, evaluations)``; raises :class:`TrimError` if it does not converge.
     """
     weight = vehicle.weight
-    cmd = start or WingbeatCommand(amplitude=1.0)
-    pitch = 0.0
     evals = 0
-    if settle > 1:
-        first = solve(vehicle, start=cmd, beats=beats, settle=1, tol_force=tol_force, max_iter=max_iter,
-                      progress=progress)
-        cmd, pitch, evals = first.command, first.body_pitch, first.evaluations
 
     def residual(c, p):
         nonlocal evals
@@ -200,15 +182,34 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
             f"no hover trim within the wingbeat limits after {max_iter} Newton steps: amplitude "
             f"{cmd.amplitude:.3f} rad, bias {cmd.bias:+.3f} rad, body pitch {math.degrees(x[2]):+.1f} deg leave "
             f"F_z {wrench[2]:+.4f} N, F_x {wrench[0]:+.4f} N, M_y {wrench[4]:+.2e} N m (weight {weight:.4f} N)")
-    pitch = float(x[2])
+    return cmd, float(x[2]), wrench, evals
+
+
+def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, settle: int = 6,
+          tol_force: float = 2e-3, max_iter: int = 8, progress=None) -> Trim:
+    """Trim ``vehicle`` for hover (see the module docstring).
+
+    ``settle`` wingbeats with the body held precede every evaluation (6: the
+    secondary wake holds all its remembered strokes, so the trim is that of
+    the periodic wake; its lift is 15 % lower on the actuated vehicle and 2.3
+    times lower on the passive one than after one wingbeat).  With ``settle``
+    > 1 the trim is continued from the one-wingbeat trim, which Newton's method
+    reaches from far more starts.  ``tol_force`` is the relative tolerance on
+    the force residuals (of the weight); the moment tolerance is that times
+    the weight times 1 cm.
+    """
+    cmd, pitch, evals = start or WingbeatCommand(amplitude=1.0), 0.0, 0
+    for s in ((1, settle) if settle > 1 else (settle,)):  # continuation in the wake's development
+        cmd, pitch, wrench, n = _newton(vehicle, cmd, pitch, beats=beats, settle=s, tol_force=tol_force,
+                                        max_iter=max_iter, progress=progress)
+        evals += n
     # control derivatives at trim, body held (without its response inside the window): one-sided differences
     held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, settle=settle, free=False)
     evals += 1
     D = np.empty((4, 4))
-    for k, (name, step) in enumerate(zip(INPUTS, (0.02, 0.04, 0.02, 0.02))):
+    for k, (name, step) in enumerate(zip(INPUTS, (0.02, 0.04, 0.02, 0.02), strict=True)):
         wk = mean_wrench(vehicle, _with(cmd, **{name: getattr(cmd, name) + step}), body_pitch=pitch, beats=beats,
-                         settle=settle,
-                         free=False)
+                         settle=settle, free=False)
         evals += 1
         D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / step
-    return Trim(cmd, pitch, wrench, D, weight, beats, evals)
+    return Trim(cmd, pitch, wrench, D, vehicle.weight, beats, evals)

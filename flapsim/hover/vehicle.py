@@ -17,7 +17,8 @@ from ..coupling.servos import JointServos
 from ..paths import model_path
 from .wingbeat import ModulatedWingbeat, WingbeatCommand
 
-__all__ = ["Hummingbird", "VARIANTS", "Measurement", "release"]
+__all__ = ["Hummingbird", "VARIANTS", "Measurement", "SERVO_JOINTS", "servos_for", "place_wings", "drive",
+           "flap_held", "release"]
 
 VARIANTS = {"actuated": "hummingbird/scene.xml", "passive": "hummingbird/scene_passive.xml"}
 SIDES = ("left", "right")
@@ -48,6 +49,43 @@ class Measurement:
     quaternion: np.ndarray
     gyro: np.ndarray
     accelerometer: np.ndarray
+
+
+#: Servo-driven joints (name) -> their target key in the wingbeat pattern's output (side, angle).
+SERVO_JOINTS = {f"{joint}_{side}": (side, key) for side in SIDES
+                for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch"))}
+
+
+def servos_for(model: mujoco.MjModel) -> JointServos:
+    """The wing servos of a hummingbird model (call before the aerodynamics add their armature)."""
+    return JointServos(model, SERVO_JOINTS, keyframe=model.key(KEYFRAME).id)
+
+
+def _flat(targets: dict) -> dict:
+    return {(side, key): targets[side][key] for side in SIDES for key in targets[side]}
+
+
+def place_wings(model: mujoco.MjModel, data: mujoco.MjData, servos: JointServos, targets: dict) -> None:
+    """Put every wing joint at the pattern's angle (the passive pitch hinges too)."""
+    for (side, key), adr in servos.qpos_addresses().items():
+        data.qpos[adr] = targets[side][key][0]
+    for side in SIDES:
+        data.qpos[int(model.joint(f"pitch_{side}").qposadr[0])] = targets[side]["beta"][0]
+
+
+def drive(servos: JointServos, data: mujoco.MjData, targets: dict) -> None:
+    """Command every servo from the pattern's output ``targets``."""
+    servos.apply(data, _flat(targets))
+
+
+def flap_held(step, data: mujoco.MjData, steps: int, velocity=None) -> None:
+    """``steps`` calls of ``step()`` with the floating body held at its pose (and ``velocity``, the free joint's
+    six, default at rest): the wings, servos and wake settle while the body does not move."""
+    q = data.qpos[:7].copy()
+    v = np.zeros(6) if velocity is None else np.asarray(velocity, dtype=float)
+    for _ in range(int(steps)):
+        step()
+        data.qpos[:7], data.qvel[:6] = q, v
 
 
 def release(model: mujoco.MjModel, data: mujoco.MjData, velocity=(0.0, 0.0, 0.0),
@@ -113,9 +151,7 @@ class Hummingbird:
         self.data = mujoco.MjData(self.model)
         m = self.model
         # before the aerodynamics add their stabiliser's armature (see JointServos)
-        self.servos = JointServos(m, {f"{joint}_{side}": (side, key) for side in SIDES
-                                      for key, joint in (("theta", "stroke"), ("psi", "deviation"), ("beta", "pitch"))},
-                                  keyframe=m.key(KEYFRAME).id)
+        self.servos = servos_for(m)
         self.aerodynamics = aerodynamics
         if aerodynamics == "flapsim":
             self.aero = Aerodynamics(m, config=config, wind=wind, backend=backend)
@@ -154,12 +190,7 @@ class Hummingbird:
         d.qpos[3:7] = q
         d.qvel[:3] = velocity
         self.pattern = ModulatedWingbeat(command, t0=0.0)
-        targets = self.pattern(0.0)
-        for (side, key), adr in self.servos.qpos_addresses().items():
-            d.qpos[adr] = targets[side][key][0]
-        for side in SIDES:  # passive pitch starts at the pattern's angle too
-            adr = int(m.joint(f"pitch_{side}").qposadr[0])
-            d.qpos[adr] = targets[side]["beta"][0]
+        place_wings(m, d, self.servos, self.pattern(0.0))
         if self.aero is not None:
             self.aero.reset()
         mujoco.mj_forward(m, d)
@@ -168,10 +199,14 @@ class Hummingbird:
         """Free the held body momentum-consistently; see :func:`release`."""
         release(self.model, self.data, velocity, angular_velocity)
 
+    def hold(self, beats: float, frequency: float, velocity=None) -> None:
+        """Flap ``beats`` wingbeats (at ``frequency`` Hz) with the body held; see :func:`flap_held`."""
+        flap_held(self.step, self.data, int(round(beats / frequency / self.model.opt.timestep)), velocity)
+
     def drive(self) -> dict:
         """Set every servo's controls from the pattern at the current time; return the targets."""
         targets = self.pattern(self.data.time)
-        self.servos.apply(self.data, {(side, key): targets[side][key] for side in SIDES for key in targets[side]})
+        drive(self.servos, self.data, targets)
         return targets
 
     def step(self) -> None:
