@@ -38,12 +38,16 @@ def _features(runs: dict, f: float) -> dict:
     def peak(y, m):
         return float(np.max(y[m])) if np.any(m) else float("nan")
 
-    qs, qsp = runs["quasi-steady"].lift, runs["+ Polhamus"].lift
-    near_reversal = np.abs(phase - np.round(phase)) < 0.12
+    def near_reversal(r):
+        ph = r.t * f * 2.0
+        return np.abs(ph - np.round(ph)) < 0.12
+
+    qs, qsp = runs["quasi-steady"], runs["+ Polhamus"]
     later = [peak(full.lift, early & (stroke == k)) for k in range(1, int(stroke.max()) + 1)]
     return {
-        "quasi_steady_over_measured": runs["quasi-steady"].mean_lift / 0.40,
-        "rotation_peak_lift_N": {"quasi-steady": peak(qs, near_reversal), "+ Polhamus": peak(qsp, near_reversal)},
+        "quasi_steady_over_measured": runs["quasi-steady"].cycle_mean_lift / 0.40,
+        "rotation_peak_lift_N": {"quasi-steady": peak(qs.lift, near_reversal(qs)),
+                                 "+ Polhamus": peak(qsp.lift, near_reversal(qsp))},
         "wagner_mean_lift_N": float(np.mean(full.lift_by["wagner"])),
         "secondary_wake_first_stroke_max_abs_N": float(np.max(np.abs(full.lift_by["kussner"][first]))),
         "first_stroke_early_peak_over_later": peak(full.lift, early & first) / float(np.mean(later)),
@@ -75,50 +79,108 @@ def _plot(path: Path, runs: dict) -> Path | None:
     return path
 
 
+def _writable_dir(path: Path) -> str | None:
+    """Why ``path`` cannot hold output files (None if it can): checked before any simulation."""
+    p = Path(path)
+    for parent in (p, *p.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                return f"{parent} is not a folder"
+            import os
+
+            if not os.access(parent, os.W_OK | os.X_OK):
+                return f"{parent} is not writable"
+            return None
+    return None
+
+
+def _timing_label(timing) -> str:
+    from .kinematics import ROTATION_TIMINGS
+
+    dur, start = ROTATION_TIMINGS[timing] if isinstance(timing, str) else timing
+    return f"flip over {dur:g} of a cycle, starting {start:+g} from reversal"
+
+
 def cmd_robofly(args) -> int:
     from . import robofly
     from .kinematics import ROTATION_TIMINGS
 
     quiet = args.json
+    why = _writable_dir(args.out)
+    if why:
+        print(f"flapsim robofly: --out {args.out}: {why}", file=sys.stderr)
+        return 2
+    if args.sweep or args.sensitivity:
+        from . import validation
+
+        try:
+            table = validation.sweep(progress=None if quiet else lambda m: _progress(m, False)) if args.sweep else \
+                validation.sensitivity(progress=None if quiet else lambda m: _progress(m, False))
+        except robofly.RoboflyError as exc:
+            print(f"flapsim robofly: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
+        print(json.dumps(table, indent=2) if args.json else validation.format_table(table))
+        return 0
     runs = {}
     wall_all = time.perf_counter()
-    for name, (comps, kf, _) in robofly.STAGES.items():
-        _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
-        runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=args.cycles,
-                                 timestep=args.timestep, start_phase=args.start_phase)
-    record = None
-    if args.rrd:
-        _progress(f"[flapsim robofly] recording the full model (1/2 KJ) to {args.rrd}", quiet)
-        record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=args.cycles, timestep=args.timestep,
-                             start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every, rrd_strip_arrows=args.strip_arrows)
-    fluid = None
-    if args.compare == "mujoco-fluid":
-        _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
-        fluid = robofly.run(mujoco_fluid=True, timing=args.timing, cycles=args.cycles, timestep=args.timestep,
-                            start_phase=args.start_phase)
+    cycles = args.cycles
+    try:
+        for name, (comps, kf, _) in robofly.STAGES.items():
+            _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
+            runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=cycles,
+                                     timestep=args.timestep, start_phase=args.start_phase)
+        record = None
+        if args.rrd:
+            _progress(f"[flapsim robofly] recording the full model (1/2 KJ) to {args.rrd}", quiet)
+            record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
+                                 start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every,
+                                 rrd_strip_arrows=args.strip_arrows)
+        fluid = None
+        if args.compare == "mujoco-fluid":
+            _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
+            fluid = robofly.run(mujoco_fluid=True, timing=args.timing, cycles=cycles or robofly.PAPER_WINDOW_CYCLES,
+                                timestep=args.timestep, start_phase=args.start_phase)
+    except robofly.RoboflyError as exc:
+        done = ", ".join(runs) or "none"
+        print(f"flapsim robofly: {type(exc).__name__} in stage {len(runs) + 1}: {exc} (stages finished: {done})",
+              file=sys.stderr)
+        return 1
     wall_all = time.perf_counter() - wall_all
     best = runs["+ added mass, 1/2 KJ"]
     out = Path(args.out)
     traces = robofly.save_traces(out / "robofly_traces.npz", {**runs, **({"mujoco fluid": fluid} if fluid else {})})
     png = _plot(out / "robofly_lift_drag.png", runs)
     dur, start = ROTATION_TIMINGS[args.timing]
-    steps_per_beat = 1.0 / (robofly.FREQUENCY_HZ * (best.t[1] - best.t[0]))
+    steps_per_beat = best.steps_per_cycle
+
+    def stage_summary(r):
+        return {"cycle_mean_lift_N": r.cycle_mean_lift, "cycle_mean_drag_N": r.cycle_mean_drag,
+                "converged_after_cycles": r.converged_after,
+                "window_mean_lift_N": r.window_mean(r.lift), "window_mean_drag_N": r.window_mean(r.drag),
+                "mean_lift_N": r.mean_lift, "mean_drag_N": r.mean_drag, "cycles_flown": r.steps / r.steps_per_cycle,
+                "wall_s": r.wall_s}
+
     result = {
         "flapsim_version": __version__,
         "timing": args.timing,
         "flip_duration_cycles": dur,
         "flip_start_cycles": start,
-        "cycles": args.cycles,
-        "steps_per_wingbeat": round(steps_per_beat, 1),
+        "cycles": cycles,
+        "periodic_tolerance": robofly.PERIODIC_TOLERANCE,
+        "steps_per_wingbeat": steps_per_beat,
+        "cycle_mean_lift_N": best.cycle_mean_lift,
+        "cycle_mean_drag_N": best.cycle_mean_drag,
+        "converged_after_cycles": best.converged_after,
+        "window_mean_lift_N": best.window_mean(best.lift),
+        "window_mean_drag_N": best.window_mean(best.drag),
         "mean_lift_N": best.mean_lift,
         "mean_drag_N": best.mean_drag,
         "measured_mean_lift_N": robofly.MEASURED_LIFT_N,
         "measured_mean_drag_N": robofly.MEASURED_DRAG_N,
         "paper_mean_lift_N": 0.37,
         "paper_mean_drag_N": 1.00,
-        "lift_error_vs_measured": best.mean_lift / robofly.MEASURED_LIFT_N - 1.0,
-        "stages": {n: {"mean_lift_N": r.mean_lift, "mean_drag_N": r.mean_drag, "wall_s": r.wall_s}
-                   for n, r in runs.items()},
+        "lift_error_vs_measured": best.cycle_mean_lift / robofly.MEASURED_LIFT_N - 1.0,
+        "stages": {n: stage_summary(r) for n, r in runs.items()},
         "features": _features(runs, robofly.FREQUENCY_HZ),
         "servo_tracking_max_error_deg": max(r.tracking_deg for r in runs.values()),
         "wall_s": best.wall_s,
@@ -127,7 +189,8 @@ def cmd_robofly(args) -> int:
         "figure": str(png) if png else None,
     }
     if fluid is not None:
-        result["mujoco_fluid"] = {"mean_lift_N": fluid.mean_lift, "mean_drag_N": fluid.mean_drag}
+        result["mujoco_fluid"] = {"mean_lift_N": fluid.mean_lift, "mean_drag_N": fluid.mean_drag,
+                                  "cycles": fluid.steps / fluid.steps_per_cycle}
     if record is not None:
         sim_wall = record.wall_s - record.recorder_s
         result["rrd"] = {"path": str(args.rrd), "logging_s": record.recorder_s, "simulation_s": sim_wall,
@@ -135,28 +198,35 @@ def cmd_robofly(args) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"Robofly (paper Sections 8-9): {args.timing} rotation (flip over {dur:g} of a cycle, starting "
-          f"{start:+g} from reversal), {args.cycles:g} cycles, {steps_per_beat:.0f} steps per wingbeat")
-    print(f"{'stage':<24}{'lift N':>9}{'drag N':>9}   the paper (Section 9)")
+    how = (f"each stage flown until its per-cycle means settle to {100 * robofly.PERIODIC_TOLERANCE:g} %"
+           if cycles is None else f"{cycles:g} cycles")
+    print(f"Robofly (paper Sections 8-9): {args.timing} rotation ({_timing_label(args.timing)}), {how}, "
+          f"{steps_per_beat} steps per wingbeat")
+    label = "periodic state" if cycles is None else "last cycle"
+    print(f"{'stage':<24}{'lift N':>9}{'drag N':>9}{'cycles':>8}   the paper (Section 9); {label}: one cycle's mean")
     for name, (_, _, words) in robofly.STAGES.items():
         r = runs[name]
-        print(f"{name:<24}{r.mean_lift:9.3f}{r.mean_drag:9.3f}   {words}")
+        conv = f"{r.converged_after:d}" if r.converged_after else f"{r.steps / r.steps_per_cycle:g}"
+        print(f"{name:<24}{r.cycle_mean_lift:9.3f}{r.cycle_mean_drag:9.3f}{conv:>8}   {words}")
     if fluid is not None:
-        print(f"{'MuJoCo ellipsoid fluid':<24}{fluid.mean_lift:9.3f}{fluid.mean_drag:9.3f}   "
-              "(flapsim off: what MuJoCo alone gives)")
-    print(f"{'measured (Dickinson)':<24}{0.40:9.2f}{0.60:9.2f}")
-    print(f"{'the paper model':<24}{0.37:9.2f}{1.00:9.2f}")
+        print(f"{'MuJoCo ellipsoid fluid':<24}{fluid.mean_lift:9.3f}{fluid.mean_drag:9.3f}{'':>8}   "
+              "(flapsim off: what MuJoCo alone gives; stateless, so any window)")
+    print(f"{'measured (Dickinson)':<24}{0.40:9.2f}{0.60:9.2f}{'4':>8}   the paper's 8 strokes")
+    print(f"{'the paper model':<24}{0.37:9.2f}{1.00:9.2f}{'4':>8}")
     feat = result["features"]
-    print(f"full model, 1/2 Kutta-Joukowski added mass: lift {best.mean_lift:.3f} N "
-          f"({100 * result['lift_error_vs_measured']:+.1f} % vs measured), drag {best.mean_drag:.3f} N "
-          f"({100 * (best.mean_drag / 0.60 - 1):+.1f} %)")
+    conv = f"converged after {best.converged_after} cycles" if best.converged_after else "fixed length"
+    print(f"full model, 1/2 Kutta-Joukowski added mass, periodic state ({conv}): lift {best.cycle_mean_lift:.3f} N "
+          f"({100 * result['lift_error_vs_measured']:+.1f} % vs measured), drag {best.cycle_mean_drag:.3f} N "
+          f"({100 * (best.cycle_mean_drag / 0.60 - 1):+.1f} %)")
+    if result["window_mean_lift_N"] is not None:
+        print(f"the paper's window (its data: the first 8 strokes, 4 cycles, from rest): lift "
+              f"{result['window_mean_lift_N']:.3f} N, drag {result['window_mean_drag_N']:.3f} N")
     print(f"rotation lift peak: {feat['rotation_peak_lift_N']['quasi-steady']:.2f} N quasi-steady, "
           f"{feat['rotation_peak_lift_N']['+ Polhamus']:.2f} N with Polhamus; "
           f"secondary wake in the first stroke: {feat['secondary_wake_first_stroke_max_abs_N']:.1g} N; "
           f"first stroke's starting peak / later ones: {feat['first_stroke_early_peak_over_later']:.2f}")
     print(f"servo tracking: max error {result['servo_tracking_max_error_deg']:.3f} deg")
-    print(f"wall: {best.wall_s:.2f} s for the {args.cycles:g}-cycle full-model run "
-          f"({wall_all:.1f} s for every stage)")
+    print(f"wall: {best.wall_s:.2f} s for the full-model run ({wall_all:.1f} s for every stage)")
     print(f"traces: {traces}" + (f"; figure: {png}" if png else " (install matplotlib for a figure)"))
     if record is not None:
         r = result["rrd"]
@@ -246,7 +316,14 @@ def main(argv=None) -> int:
     r = sub.add_parser("robofly", help="the paper's Robofly validation, stage by stage")
     r.add_argument("--timing", choices=sorted(ROTATION_TIMINGS), default="advanced",
                    help="rotation timing of Sane & Dickinson 2001 (default: advanced, as the paper's data)")
-    r.add_argument("--cycles", type=float, default=4.0, help="wingbeats to fly (default 4, the paper's 8 strokes)")
+    r.add_argument("--cycles", type=float, default=None,
+                   help="wingbeats to fly (default: until the per-cycle means settle to 0.5 %%, at least the paper's "
+                        "4 and at most 40; a run that does not settle exits 1)")
+    r.add_argument("--sweep", action="store_true",
+                   help="the validation across kinematics: the seven Sane & Dickinson 2001 rotation timings, stroke "
+                        "amplitude 60 and 180 deg, and the steady revolving wing against Sane & Dickinson's fits")
+    r.add_argument("--sensitivity", action="store_true",
+                   help="how the periodic-state mean lift and drag move with each approximate input")
     r.add_argument("--timestep", type=float, default=None, help="MuJoCo timestep, s (default: the model's 6 ms)")
     r.add_argument("--start-phase", type=float, default=0.0,
                    help="cycle fraction at which the run starts, the wing moving on the pattern (default 0: at the "
@@ -298,7 +375,8 @@ def main(argv=None) -> int:
     b.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
-    if getattr(args, "cycles", 1.0) <= 0 or not math.isfinite(getattr(args, "cycles", 1.0)):
+    cyc = getattr(args, "cycles", None)
+    if cyc is not None and (not math.isfinite(cyc) or cyc <= 0):
         p.error("--cycles must be a positive number")
     if not -1.0 <= getattr(args, "start_phase", 0.0) <= 1.0:
         p.error("--start-phase must lie in [-1, 1] (cycles)")

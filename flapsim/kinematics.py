@@ -27,14 +27,17 @@ __all__ = ["StrokeShape", "PitchShape", "DeviationShape", "WingbeatPattern", "RO
 
 TWO_PI = 2.0 * math.pi
 
-#: Sane & Dickinson 2001 (Fig. 6) rotation timings as (flip duration, flip start), cycle fractions.
-#: The flip start is measured from stroke reversal; negative is advanced (data.md section 1).
+#: The seven rotation timings of Sane & Dickinson 2001 (J. Exp. Biol. 204:2607, Fig. 6) as
+#: (flip duration, flip start), cycle fractions, the flip start measured from stroke reversal (negative:
+#: advanced).  All seven were flown at 180 deg stroke amplitude and 45 deg angle of attack there.
 ROTATION_TIMINGS = {
     "slow-symmetric": (0.5, -0.25),
     "moderate-advanced": (0.25, -0.25),
     "advanced": (0.1, -0.1),  # "near-optimal": the rotation ends at reversal
     "short-symmetric": (0.1, -0.05),
-    "delayed": (0.5, 0.0),
+    "delayed": (0.5, 0.0),  # lift drops greatly
+    "long-advanced": (0.5, -0.5),  # the whole half-stroke before reversal spent rotating
+    "short-early": (0.1, -0.5),  # a short flip just after the previous reversal
 }
 
 

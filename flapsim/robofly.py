@@ -23,7 +23,8 @@ from .coupling.servos import JointServos
 from .kinematics import PitchShape, StrokeShape, WingbeatPattern
 from .paths import model_path
 
-__all__ = ["ROBOFLY", "STAGES", "RoboflyRun", "run", "pattern", "build_up", "MEASURED_LIFT_N", "MEASURED_DRAG_N"]
+__all__ = ["ROBOFLY", "STAGES", "RoboflyRun", "run", "pattern", "build_up", "MEASURED_LIFT_N", "MEASURED_DRAG_N",
+           "RoboflyError", "NotPeriodicError", "DivergedError", "PAPER_WINDOW_CYCLES"]
 
 ROBOFLY = "robofly/robofly.xml"
 FREQUENCY_HZ = 0.168  # paper Section 8
@@ -32,6 +33,23 @@ ALPHA = math.radians(45.0)  # mid-stroke angle of attack, paper Section 9.1
 STROKE_SHARPNESS = 0.95  # K of the smoothed triangle (approximate: "near-triangular", Section 8.2)
 MEASURED_LIFT_N = 0.40  # paper Section 9.1
 MEASURED_DRAG_N = 0.60  # paper Section 9.2
+PAPER_WINDOW_CYCLES = 4  # the paper's data: 8 strokes in 4 cycles (Section 9.1)
+#: Convergence of the periodic state: the per-cycle mean lift and drag change by at most this fraction
+#: from one cycle to the next, twice running (fraction of max(|mean|, 0.1 x the cycle's RMS)).
+PERIODIC_TOLERANCE = 0.005
+MAX_CYCLES = 40
+
+
+class RoboflyError(RuntimeError):
+    """A Robofly run that gave no valid result."""
+
+
+class NotPeriodicError(RoboflyError):
+    """The per-cycle means did not settle within the cycles allowed."""
+
+
+class DivergedError(RoboflyError):
+    """The simulation diverged (non-finite state or MuJoCo's bad-acceleration warning)."""
 
 #: The paper's build-up (Section 9): stage name -> (components, Kutta-Joukowski fraction, the paper's words).
 STAGES = {
@@ -45,17 +63,21 @@ STAGES = {
 PAPER_MEAN = {"+ secondary wake": (0.37, None), "+ added mass": (0.37, 1.00), "+ added mass, 1/2 KJ": (0.37, None)}
 
 
-def pattern(timing: str = "advanced", start_phase: float = 0.0) -> WingbeatPattern:
-    """The Robofly wingbeat: 0.168 Hz, +-80 deg near-triangular stroke, 45 deg, a named rotation timing.
+def pattern(timing: str | tuple[float, float] = "advanced", start_phase: float = 0.0, *,
+            amplitude: float = STROKE_AMPLITUDE, alpha: float = ALPHA,
+            sharpness: float = STROKE_SHARPNESS) -> WingbeatPattern:
+    """The Robofly wingbeat: 0.168 Hz, +-80 deg near-triangular stroke, 45 deg, a rotation timing.
 
-    ``start_phase`` is the cycle fraction at t = 0 (0: the rear reversal).
+    ``timing`` is a name of :data:`flapsim.kinematics.ROTATION_TIMINGS` or (flip duration, flip start)
+    in cycle fractions; ``start_phase`` is the cycle fraction at t = 0 (0: the rear reversal);
+    ``amplitude`` (rad, each side of mid-stroke), ``alpha`` (rad, mid-stroke angle of attack) and
+    ``sharpness`` (the smoothed triangle's K, dimensionless) default to the paper's case.
     """
-    return WingbeatPattern(
-        FREQUENCY_HZ,
-        StrokeShape(STROKE_AMPLITUDE, sharpness=STROKE_SHARPNESS),
-        PitchShape.timing(timing, ALPHA),
-        phase=start_phase,
-    )
+    if isinstance(timing, str):
+        pitch = PitchShape.timing(timing, alpha)
+    else:
+        pitch = PitchShape(alpha=alpha, flip_duration=float(timing[0]), flip_start=float(timing[1]))
+    return WingbeatPattern(FREQUENCY_HZ, StrokeShape(amplitude, sharpness=sharpness), pitch, phase=start_phase)
 
 
 @dataclasses.dataclass
@@ -75,6 +97,10 @@ class RoboflyRun:
     wall_s : float
         Wall time of the simulation loop, s.
     steps : int
+    steps_per_cycle : int
+    converged_after : int or None
+        Cycles after which the per-cycle means had settled (see :data:`PERIODIC_TOLERANCE`); None for a
+        run of a fixed length.
     """
 
     t: np.ndarray
@@ -86,14 +112,40 @@ class RoboflyRun:
     wall_s: float
     steps: int
     recorder_s: float = 0.0
+    steps_per_cycle: int = 0
+    converged_after: int | None = None
 
     @property
     def mean_lift(self) -> float:
+        """Mean lift over the whole run, N."""
         return float(np.mean(self.lift))
 
     @property
     def mean_drag(self) -> float:
+        """Mean drag over the whole run, N."""
         return float(np.mean(self.drag))
+
+    def cycle_means(self, y: np.ndarray | None = None) -> np.ndarray:
+        """Mean of ``y`` (default: the lift) over each whole cycle from t = 0."""
+        y = self.lift if y is None else y
+        k = len(y) // self.steps_per_cycle
+        return y[: k * self.steps_per_cycle].reshape(k, self.steps_per_cycle).mean(axis=1)
+
+    @property
+    def cycle_mean_lift(self) -> float:
+        """Mean lift over the last whole cycle, N: the periodic state once converged."""
+        return float(self.cycle_means(self.lift)[-1])
+
+    @property
+    def cycle_mean_drag(self) -> float:
+        """Mean drag over the last whole cycle, N."""
+        return float(self.cycle_means(self.drag)[-1])
+
+    def window_mean(self, y: np.ndarray | None = None) -> float | None:
+        """Mean of ``y`` (default lift) over the paper's window, the first 4 cycles (8 strokes); None if shorter."""
+        y = self.lift if y is None else y
+        n = PAPER_WINDOW_CYCLES * self.steps_per_cycle
+        return float(np.mean(y[:n])) if len(y) >= n else None
 
 
 def _load(timestep: float | None, strips: int | None) -> mujoco.MjModel:
@@ -121,8 +173,8 @@ def run(
     *,
     components=COMPONENT_NAMES,
     kutta_fraction: float = 1.0,
-    timing: str = "advanced",
-    cycles: float = 4.0,
+    timing: str | tuple[float, float] = "advanced",
+    cycles: float | None = 4.0,
     timestep: float | None = None,
     strips: int | None = None,
     config: AeroConfig | None = None,
@@ -131,6 +183,10 @@ def run(
     rrd: str | Path | None = None,
     rrd_every: int = 1,
     rrd_strip_arrows: bool = False,
+    wingbeat: WingbeatPattern | None = None,
+    max_cycles: int = MAX_CYCLES,
+    tolerance: float = PERIODIC_TOLERANCE,
+    model: mujoco.MjModel | None = None,
 ) -> RoboflyRun:
     """Fly Robofly for ``cycles`` wingbeats; return the traces.
 
@@ -141,11 +197,18 @@ def run(
     rear reversal: the joints start on the pattern, angle and rate.
     ``rrd`` writes a Rerun recording of the run there (every ``rrd_every``-th
     step, reversals always); the run's ``recorder_s`` is the time spent in it.
+    ``cycles=None`` flies whole cycles until the per-cycle mean lift and drag have settled (two
+    cycle-to-cycle changes in a row within ``tolerance``, see :data:`PERIODIC_TOLERANCE`), at least
+    the paper's 4 and at most ``max_cycles``; :class:`NotPeriodicError` if they do not.
+    ``wingbeat`` replaces the pattern that ``timing`` and ``start_phase`` give; ``model`` a Robofly
+    model of your own (e.g. another planform; ``timestep`` and ``strips`` then unused).
+    A diverging run raises :class:`DivergedError`.
     """
-    model = _load(timestep, strips)
+    if model is None:
+        model = _load(timestep, strips)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("start").id)
-    pat = pattern(timing, start_phase)
+    pat = wingbeat if wingbeat is not None else pattern(timing, start_phase)
     drive = servos(model)
     q0 = pat(0.0)
     for key, adr in drive.qpos_addresses().items():  # qpos and qvel addresses coincide for hinges from the root
@@ -171,15 +234,43 @@ def run(
                                            "components": list(cfg.components.enabled()),
                                            "kutta_fraction": cfg.kutta_fraction, "start_phase": start_phase})
     h = model.opt.timestep
-    n = int(round(cycles / FREQUENCY_HZ / h))
+    spc = int(round(1.0 / (pat.frequency * h)))  # steps per cycle
+    converge = cycles is None
+    if converge and not (isinstance(max_cycles, int) and max_cycles >= PAPER_WINDOW_CYCLES):
+        raise ValueError(f"max_cycles must be an integer >= {PAPER_WINDOW_CYCLES}, got {max_cycles!r}")
+    n = spc * max_cycles if converge else int(round(cycles / pat.frequency / h))
     t_out = np.empty(n)
     lift, drag = np.empty(n), np.empty(n)
     lift_by = {c: np.empty(n) for c in COMPONENT_NAMES}
     drag_by = {c: np.empty(n) for c in COMPONENT_NAMES}
     worst = 0.0
     wall0 = time.perf_counter()
+    converged_after = None
     try:
-        worst = _loop(n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by)
+        if not converge:
+            worst = _loop(0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag,
+                          lift_by, drag_by)
+            _check_diverged(data, lift, drag, n)
+        else:
+            calm = 0
+            for k in range(max_cycles):
+                worst = max(worst, _loop(k * spc, (k + 1) * spc, data, model, drive, pat, aero, recorder, probe,
+                                         wing_body, t_out, lift, drag, lift_by, drag_by))
+                _check_diverged(data, lift, drag, (k + 1) * spc)
+                if k >= 1:
+                    calm = calm + 1 if _settled(lift, drag, k, spc, tolerance) else 0
+                if calm >= 2 and k + 1 >= PAPER_WINDOW_CYCLES:
+                    converged_after = k + 1
+                    break
+            if converged_after is None:
+                raise NotPeriodicError(
+                    f"the per-cycle mean lift and drag did not settle to {100 * tolerance:g} % within "
+                    f"{max_cycles} cycles (last means: lift {_cmean(lift, max_cycles - 1, spc):.4g} N, drag "
+                    f"{_cmean(drag, max_cycles - 1, spc):.4g} N)")
+            n = converged_after * spc
+            t_out, lift, drag = t_out[:n], lift[:n], drag[:n]
+            lift_by = {c: v[:n] for c, v in lift_by.items()}
+            drag_by = {c: v[:n] for c, v in drag_by.items()}
     except BaseException:
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(data.time)})
@@ -188,7 +279,8 @@ def run(
     if aero is None:
         lift_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
         drag_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
-    out = RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n)
+    out = RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n, steps_per_cycle=spc,
+                     converged_after=converged_after)
     if recorder is not None:
         out.recorder_s = recorder.wall_s
         recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,
@@ -198,10 +290,31 @@ def run(
     return out
 
 
-def _loop(n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
+def _cmean(y, k, spc):
+    return float(np.mean(y[k * spc:(k + 1) * spc]))
+
+
+def _settled(lift, drag, k, spc, tol) -> bool:
+    """Whether cycle k's mean lift and drag are within ``tol`` of cycle k-1's (see PERIODIC_TOLERANCE)."""
+    for y in (lift, drag):
+        cur, prev = _cmean(y, k, spc), _cmean(y, k - 1, spc)
+        rms = float(np.sqrt(np.mean(y[k * spc:(k + 1) * spc] ** 2)))
+        if abs(cur - prev) > tol * max(abs(cur), 0.1 * rms):
+            return False
+    return True
+
+
+def _check_diverged(data, lift, drag, n) -> None:
+    bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+    if bad or not (np.isfinite(lift[:n]).all() and np.isfinite(drag[:n]).all()):
+        raise DivergedError(f"the simulation diverged by t = {data.time:.3f} s (MuJoCo bad-acceleration warnings: "
+                            f"{bad}); try a smaller --timestep")
+
+
+def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
     worst = 0.0
     adrs = drive.qpos_addresses()
-    for i in range(n):
+    for i in range(i0, n):
         q = pat(data.time)
         drive.apply(data, q)
         if recorder is not None:
@@ -276,9 +389,10 @@ class _FluidProbe:
         return self.data.qfrc_fluid[:3].copy()
 
 
-def build_up(*, timing: str = "advanced", cycles: float = 4.0, timestep: float | None = None) -> dict:
-    """Every stage of the paper's build-up: stage name -> RoboflyRun."""
-    return {name: run(components=comps, kutta_fraction=kf, timing=timing, cycles=cycles, timestep=timestep)
+def build_up(*, timing: str = "advanced", cycles: float | None = None, timestep: float | None = None,
+             **kwargs) -> dict:
+    """Every stage of the paper's build-up: stage name -> RoboflyRun (default: each to its periodic state)."""
+    return {name: run(components=comps, kutta_fraction=kf, timing=timing, cycles=cycles, timestep=timestep, **kwargs)
             for name, (comps, kf, _) in STAGES.items()}
 
 

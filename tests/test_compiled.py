@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from flapsim import AeroConfig, Components, Planform, StripKinematics, Wing, WingAero
+from flapsim import AeroConfig, Components, Descent, Planform, StripKinematics, Wing, WingAero
 from flapsim.aero import strip as S
 from flapsim.aero.model import WagnerDirection
 from flapsim.aero.wake import SecondaryWake
@@ -51,10 +51,13 @@ CONFIGS = {
                                     kutta_fraction=0.5),
     "vertical_wagner": AeroConfig(wagner_direction=WagnerDirection.VERTICAL, turn_direction=S.TurnDirection.HINGE,
                                   wagner="rt_jones", kussner="rt_jones"),
-    "fixed_downwash": AeroConfig(downwash=0.02, remembered_strokes=3, filament_bins=7, polhamus_point=-1.0,
+    "fixed_downwash": AeroConfig(descent=Descent.FIXED, downwash=0.02, remembered_strokes=3, filament_bins=7, polhamus_point=-1.0,
                                  wake_point=0.25),
     "no_polhamus": AeroConfig(components=Components.only("quasi_steady", "wagner", "kussner"),
-                              swept_area_excludes_root=True, vortex_core=0.3),
+                              swept_area_excludes_root=True, vortex_core=0.3, descent=Descent.MOMENTUM),
+    "paper_literal": AeroConfig.paper_literal(remembered_strokes=4),
+    "bound_shedding_no_wagner": AeroConfig(components=Components.only("quasi_steady", "polhamus", "kussner"),
+                                           descent=Descent.WAKELESS_MOMENTUM),
 }
 
 
@@ -64,7 +67,9 @@ def test_compiled_step_equals_the_reference(name):
     assert sr.strokes == sf.strokes >= 8  # the run crosses many reversals and fills the wake
     assert worst < 1e-11, worst  # round-off: the two sum in different orders
     for a, b in ((sr.s, sf.s), (sr.wagner.x, sf.wagner.x), (sr.kussner.x, sf.kussner.x), (sr.wake.gamma, sf.wake.gamma),
-                 (sr.wake.x, sf.wake.x), (sr.wake.z, sf.wake.z), (sr.sc, sf.sc), (sr.hist, sf.hist)):
+                 (sr.wake.x, sf.wake.x), (sr.wake.z, sf.wake.z), (sr.sc, sf.sc), (sr.hist, sf.hist),
+                 (sr.wagner_circ.x, sf.wagner_circ.x), (sr.kussner_circ.x, sf.kussner_circ.x),
+                 (sr.gamma_prev, sf.gamma_prev)):
         np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12 * max(1.0, float(np.abs(a).max())))
     np.testing.assert_array_equal(sr.wake.meta, sf.wake.meta)
     for st in (sr, sf):  # the strip-major mirror the compiled sum reads is the filaments, transposed

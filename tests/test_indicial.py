@@ -153,3 +153,42 @@ def test_sinusoidal_plunge_matches_theodorsen(k):
     exact = theodorsen(k)
     assert abs(ratio) == pytest.approx(abs(exact), rel=0.035)
     assert abs(math.degrees(np.angle(ratio) - np.angle(exact))) < 2.0
+
+
+def _step_response(H, s):
+    """Step response of a causal system from its frequency response H(k) (input e^{iks}):
+    psi(s) = (2/pi) int_0^inf Re H(k) sin(ks) / k dk, by QUADPACK (QAWF on the oscillatory tail)."""
+    f = lambda k: float(np.real(H(k))) / k  # noqa: E731
+    head = quad(lambda k: f(k) * math.sin(k * s), 1e-12, 1.0, limit=400)[0]
+    tail = quad(f, 1.0, np.inf, weight="sin", wvar=s, limlst=200)[0]
+    return 2.0 / math.pi * (head + tail)
+
+
+def _sears_leading_edge(k):
+    """Sears function referred to the leading edge: the gust reaches mid-chord one semichord later."""
+    from scipy.special import j0, j1
+
+    return ((j0(k) - 1j * j1(k)) * theodorsen(k) + 1j * j1(k)) * np.exp(-1j * k)
+
+
+S_CHECK = [0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0]
+
+
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")
+def test_kussner_default_is_the_closer_set_to_the_exact_function():
+    """The exact Küssner function (step response of the LE-referred Sears function) against both sets.
+
+    The exact value at s = 0.25 is 0.221 (errata, Section 6); the Sears-Sparks set of eq. (113) gives
+    0.127 there.  R. T. Jones's set, the default, stays within 0.016 over 0.1 <= s <= 20."""
+    exact = np.array([_step_response(_sears_leading_edge, s) for s in S_CHECK])
+    assert exact[1] == pytest.approx(0.221, abs=0.002)
+    err_paper = np.abs(KUSSNER["paper"].value(S_CHECK) - exact).max()
+    err_jones = np.abs(KUSSNER["rt_jones"].value(S_CHECK) - exact).max()
+    assert err_paper > 0.08 and err_jones < 0.016, (err_paper, err_jones)
+    from flapsim import AeroConfig
+
+    assert AeroConfig().kussner == "rt_jones"
+    # the same transform of Theodorsen's function gives the Wagner function: both sets within 0.011
+    wagner = np.array([_step_response(theodorsen, s) for s in S_CHECK])
+    for name in ("paper", "rt_jones"):
+        assert np.abs(WAGNER[name].value(S_CHECK) - wagner).max() < 0.011, name

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from flapsim import (
+    Descent,
+    Shedding,
     COMPONENT_NAMES,
     AeroConfig,
     Components,
@@ -164,7 +166,7 @@ def test_reversal_resets_the_wake_state():
 
 
 def test_secondary_wake_drops_by_the_downwash_each_reversal():
-    aero = WingAero(WING, rho=880.0, config=AeroConfig(downwash=0.01))
+    aero = WingAero(WING, rho=880.0, config=AeroConfig(descent=Descent.FIXED, downwash=0.01))
     dt = 1 / F / 200
     st, loads = run(aero, 601, dt)
     assert st.strokes == 6 and st.wake.count == 6
@@ -176,7 +178,7 @@ def test_secondary_wake_drops_by_the_downwash_each_reversal():
 
 
 def test_momentum_downwash_from_the_mean_lift():
-    aero = WingAero(WING, rho=880.0)
+    aero = WingAero(WING, rho=880.0, config=AeroConfig(descent=Descent.MOMENTUM))
     dt = 1 / F / 300
     st, loads = run(aero, 1000, dt)
     # reproduce eq. (118) from the last two strokes' mean lift and swept angle
@@ -297,7 +299,11 @@ def test_memory_does_not_grow_over_ten_thousand_strokes():
         (dict(polhamus_point=-2.0), "polhamus_point"),
         (dict(remembered_strokes=0), "remembered_strokes"),
         (dict(vortex_core=0.0), "vortex_core"),
-        (dict(downwash=float("nan")), "downwash"),
+        (dict(descent=Descent.FIXED, downwash=float("nan")), "downwash"),
+        (dict(descent=Descent.FIXED), "downwash"),
+        (dict(downwash=0.01), "only with descent=Descent.FIXED"),
+        (dict(descent="momentum"), "descent"),
+        (dict(shedding="bound"), "shedding"),
         (dict(wagner="unknown"), "wagner"),
         (dict(suction="exact"), "suction"),
     ],
@@ -324,24 +330,42 @@ def test_bad_inputs_are_rejected():
     assert st.steps == 0  # nothing advanced
 
 
-def test_kelvin_and_the_sign_of_the_returning_wake():
+@pytest.mark.parametrize("shedding", list(Shedding))
+def test_kelvin_and_the_sign_of_the_returning_wake(shedding):
     """Shed circulation balances the bound circulation (Kelvin), and the returning wakes of a
-    hovering wing reduce its lift on average, as the paper finds (Section 9.1, Fig. 14)."""
-    aero = WingAero(WING, rho=880.0)
+    hovering wing reduce its lift on average, as the paper finds (Section 9.1, Fig. 14).
+
+    QUASI_STEADY sheds the changes of the wakeless Gamma_Q = 2 pi b u_Nr (eqs. 19-20): the wake holds
+    -Gamma_Q now.  BOUND sheds the circulation the wing carries, Gamma_Q plus its Wagner lag and the
+    Küssner-filtered secondary-wake term; the lag discarded when the indicial states restart at each
+    reversal is not shed, so the wake holds the carried circulation now plus every discarded lag."""
+    aero = WingAero(WING, rho=880.0, config=AeroConfig(shedding=shedding))
     dt = 1 / F / 300
     st = aero.initial_state()
     kussner_lift = []
     before_gamma = st.gamma_prev.copy()
+    lag = np.zeros(WING.n_strips)
+    discarded = np.zeros(WING.n_strips)
     for i in range(1400):
-        L = aero.step(st, StripKinematics.from_angles(WING, **harmonic(i * dt)), dt)
+        kin = StripKinematics.from_angles(WING, **harmonic(i * dt))
+        L = aero.step(st, kin, dt)
+        if L.reversal:
+            discarded += lag
         if L.stroke == 1 and L.reversal:
             # the first filament holds all circulation shed in stroke 1: -(bound, counter-clockwise)
             np.testing.assert_allclose(st.wake.gamma[0].sum(axis=0), before_gamma, rtol=1e-9)
         before_gamma = st.gamma_prev.copy()
+        lag = st.wagner_circ.output() + st.kussner_circ.output()
+        gamma_q = 2 * math.pi * WING.b * (kin.u_N + WING.b * kin.beta_dot * (0.5 - WING.a))
+        carried = gamma_q + (lag + 2 * math.pi * WING.b * L.w_N if shedding is Shedding.BOUND else 0.0)
+        np.testing.assert_allclose(st.gamma_prev, carried, rtol=1e-9, atol=1e-12)
         if L.stroke >= 3:
             kussner_lift.append(L.vertical("kussner"))
     assert np.mean(kussner_lift) < 0.0
-    # Kelvin: everything shed so far (filaments + this stroke) equals the bound circulation now
     assert st.wake.count < aero.config.remembered_strokes  # nothing forgotten yet
     shed = st.wake.gamma[: st.wake.count].sum(axis=(0, 1)) + st.wake._bg[: st.wake._len].sum(axis=0)
-    np.testing.assert_allclose(shed, st.gamma_prev, rtol=1e-9, atol=1e-12)
+    if shedding is Shedding.QUASI_STEADY:
+        np.testing.assert_allclose(shed, st.gamma_prev, rtol=1e-9, atol=1e-12)
+    else:
+        assert np.abs(discarded).max() > 1e-3 * np.abs(st.gamma_prev).max()  # the restarts discarded a lag
+        np.testing.assert_allclose(shed, st.gamma_prev + discarded, rtol=1e-9, atol=1e-12)

@@ -16,11 +16,30 @@ def stages():
     return robofly.build_up()
 
 
-def test_full_model_mean_lift_is_within_15_percent_of_the_measurement(stages):
-    """Measured mean lift 0.40 N (paper Section 9.1); the acceptance margin is 15 %."""
+def test_full_model_periodic_lift_is_within_15_percent_of_the_measurement(stages):
+    """Measured mean lift 0.40 N (paper Section 9.1).  The margin, 15 %, is the spread that the
+    approximate inputs alone give (README, sensitivity table: stroke sharpness, flip timing, planform)."""
     best = stages["+ added mass, 1/2 KJ"]
-    assert best.mean_lift == pytest.approx(robofly.MEASURED_LIFT_N, rel=0.15)
-    assert best.steps == round(4 / F / 0.006)
+    assert best.cycle_mean_lift == pytest.approx(robofly.MEASURED_LIFT_N, rel=0.15)
+
+
+def test_every_stage_flies_to_its_periodic_state(stages):
+    for name, r in stages.items():
+        assert r.converged_after is not None and robofly.PAPER_WINDOW_CYCLES <= r.converged_after < 40, name
+        assert r.steps == r.converged_after * r.steps_per_cycle == len(r.lift)
+        c = r.cycle_means(r.lift)
+        assert abs(c[-1] - c[-2]) <= robofly.PERIODIC_TOLERANCE * abs(c[-1]), name
+    # the wake-free stages repeat from the second cycle; the returning wake takes longer
+    assert stages["quasi-steady"].converged_after == robofly.PAPER_WINDOW_CYCLES
+
+
+def test_the_periodic_state_does_not_depend_on_the_run_length(stages):
+    """Flying on past convergence changes nothing: the per-cycle means of a 24-cycle run stay put."""
+    best = stages["+ added mass, 1/2 KJ"]
+    long = robofly.run(kutta_fraction=0.5, cycles=24)
+    c = long.cycle_means(long.lift)
+    assert c[-1] == pytest.approx(best.cycle_mean_lift, rel=0.005)
+    assert np.ptp(c[12:]) <= 0.005 * abs(c[-1])
 
 
 def test_stage_by_stage_behaviour_matches_the_paper(stages):
@@ -60,7 +79,7 @@ def test_servos_track_the_commanded_kinematics(stages):
 
 def test_converged_in_timestep_and_strips(stages):
     """Halving the timestep or doubling the strips moves the mean lift by less than 1 %."""
-    base = stages["+ added mass"].mean_lift
+    base = stages["+ added mass"].window_mean()
     fine = robofly.run(timestep=0.003).mean_lift
     strips = robofly.run(strips=40).mean_lift
     assert fine == pytest.approx(base, rel=0.01)
@@ -86,6 +105,18 @@ def test_cli_json(tmp_path, capsys):
     assert float(np.mean(traces["plus_added_mass_1_2_kj__lift"])) == pytest.approx(out["mean_lift_N"], rel=1e-12)
     parts = sum(traces[f"plus_added_mass_1_2_kj__lift_{c}"] for c in robofly.COMPONENT_NAMES)
     np.testing.assert_allclose(parts, traces["plus_added_mass_1_2_kj__lift"], rtol=1e-9, atol=1e-12)
+
+
+def test_cli_reports_the_periodic_state_and_the_papers_window(tmp_path, capsys):
+    assert main(["robofly", "--json", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    full = out["stages"]["+ added mass, 1/2 KJ"]
+    assert out["cycle_mean_lift_N"] == full["cycle_mean_lift_N"] and out["cycle_mean_drag_N"] == full["cycle_mean_drag_N"]
+    assert out["converged_after_cycles"] == full["converged_after_cycles"] >= 4
+    assert full["window_mean_lift_N"] is not None
+    assert main(["robofly", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "periodic state" in text and "converged after" in text and "paper's window" in text
 
 
 def test_cli_rejects_bad_arguments(capsys):

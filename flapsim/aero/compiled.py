@@ -33,7 +33,7 @@ TWO_PI = 2.0 * math.pi
 #: Slots of the packed configuration array (see :func:`pack_config`).
 CFG = {name: i for i, name in enumerate((
     "rho", "kutta_fraction", "polhamus_point", "wake_point", "suction_exact", "turn", "vertical",
-    "polhamus_on", "downwash_fixed", "r_in", "R", "ref",
+    "polhamus_on", "downwash_fixed", "r_in", "R", "ref", "shed_bound", "descent",
     "on_quasi_steady", "on_polhamus", "on_wagner", "on_kussner", "on_added_mass_dirichlet", "on_added_mass_kutta",
 ))}
 #: Rows of the packed per-strip geometry (see :func:`pack_geometry`).
@@ -43,18 +43,22 @@ CFG_RHO, CFG_KF, CFG_PP, CFG_WP = CFG["rho"], CFG["kutta_fraction"], CFG["polham
 CFG_EXACT, CFG_TURN, CFG_VERT, CFG_POL = CFG["suction_exact"], CFG["turn"], CFG["vertical"], CFG["polhamus_on"]
 CFG_DOWNWASH, CFG_RIN, CFG_R, CFG_REF = CFG["downwash_fixed"], CFG["r_in"], CFG["R"], CFG["ref"]
 CFG_ON = CFG["on_quasi_steady"]
+CFG_SHED, CFG_DESCENT = CFG["shed_bound"], CFG["descent"]
+CFG_ON_W, CFG_ON_K = CFG["on_wagner"], CFG["on_kussner"]
+#: Descent modes as the kernel codes them (cfg slot "descent"), in the order of flapsim.aero.model.Descent.
+DESCENT_SELF, DESCENT_MOMENTUM, DESCENT_WAKELESS, DESCENT_FIXED = range(4)
 
 # WakeState.sc slots, in the order WakeState defines them, and SecondaryWake.meta slots
-_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN = (
+_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN, _WLIMPULSE = (
     _SCALARS.index(n) for n in ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
-                                "lift_impulse", "theta_min", "theta_max", "hist_n"))
+                                "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse"))
 _COUNT, _HEAD, _LEN, _BW = range(4)  # SecondaryWake.meta: count, head, _len, _bw
 
 
 def pack_config(aero) -> np.ndarray:
     """The options of a :class:`~flapsim.WingAero` as the float array the kernel reads."""
     from . import strip as S
-    from .model import COMPONENT_NAMES, WagnerDirection
+    from .model import COMPONENT_NAMES, Descent, Shedding, WagnerDirection
 
     cfg, wing = aero.config, aero.wing
     c = np.zeros(len(CFG))
@@ -68,6 +72,8 @@ def pack_config(aero) -> np.ndarray:
     c[CFG["vertical"]] = cfg.wagner_direction is WagnerDirection.VERTICAL
     c[CFG["polhamus_on"]] = cfg.components.polhamus
     c[CFG["downwash_fixed"]] = math.nan if cfg.downwash is None else float(cfg.downwash)
+    c[CFG["shed_bound"]] = cfg.shedding is Shedding.BOUND
+    c[CFG["descent"]] = list(Descent).index(cfg.descent)
     c[CFG["r_in"]] = wing.r_active if cfg.swept_area_excludes_root else 0.0
     c[CFG["R"]] = wing.R
     c[CFG["ref"]] = aero._ref
@@ -124,47 +130,51 @@ def _bin(bx, bg, L, m, n, g_out, x_out):
 
 
 @_jit
-def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
-    """WingAero._finish_stroke and SecondaryWake.finish_stroke: u_i (eq. 118, errata A9), drop u_i T/2 (A8)."""
+def _self_induced(wg, wxv, wzv, count, i, delta2, w_out):
+    """SecondaryWake.self_induced_velocity for strip i: the |Gamma|-weighted mean vertical velocity (m/s) that
+    the held filaments induce at the vortices of each filament, written to w_out[:count]."""
+    M = wg.shape[1]
+    for k in range(count):
+        num = 0.0
+        den = 0.0
+        for j in range(M):
+            xa = wxv[k, j, i]
+            za = wzv[k, 0, i]
+            wz = 0.0
+            for q in range(count):
+                dz = za - wzv[q, 0, i]
+                c = dz * dz + delta2
+                for p in range(M):
+                    dx = xa - wxv[q, p, i]
+                    wz += wg[q, p, i] * dx / (dx * dx + c)
+            ag = abs(wg[k, j, i])
+            num += ag * wz / TWO_PI
+            den += ag
+        w_out[k] = num / den if den > 0.0 else 0.0
+
+
+@_jit
+def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
+                   wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
+    """WingAero._finish_stroke: the stroke's filament closed (SecondaryWake.close_stroke), the filaments moved
+    down (Descent: self-induced, or u_i T/2 with u_i of eq. 118, errata A8, A9), the indicial states restarted."""
     duration = time - sc[_TREV]
     hist[0, :] = hist[1, :]
     hist[1, 0] = sc[_IMPULSE]
     hist[1, 1] = duration
     hist[1, 2] = sc[_TMIN]
     hist[1, 3] = sc[_TMAX]
+    hist[1, 4] = sc[_WLIMPULSE]
     sc[_HISTN] = min(sc[_HISTN] + 1.0, 2.0)
-    fixed = cfg[CFG_DOWNWASH]
-    if not math.isnan(fixed):
-        u_i = fixed
-    else:
-        nh = int(sc[_HISTN])
-        impulse = 0.0
-        span = 0.0
-        tmax = -math.inf
-        tmin = math.inf
-        for h in range(2 - nh, 2):
-            impulse += hist[h, 0]
-            span += hist[h, 1]
-            tmin = min(tmin, hist[h, 2])
-            tmax = max(tmax, hist[h, 3])
-        R, r_in, rho = cfg[CFG_R], cfg[CFG_RIN], cfg[CFG_RHO]
-        area = 0.5 * (tmax - tmin) * (R * R - r_in * r_in)
-        mean = impulse / span if span > 0 else 0.0
-        u_i = math.sqrt(mean / (2.0 * rho * area)) if (mean > 0.0 and rho > 0.0 and area > 0.0) else 0.0
-    sc[_DOWNWASH] = u_i
-    drop = u_i * duration
     K = wg.shape[0]
     n = s.shape[0]
-    if meta[_COUNT] > 0:
-        for k in range(K):
-            for i in range(n):
-                wzv[k, 0, i] -= drop
+    # close the stroke: its filament at the mean shedding height
     L = int(meta[_LEN])
     if L:
         slot = int(meta[_HEAD])
         _bin(bx, bg, L, wg.shape[1], n, wg[slot], wxv[slot])
         for i in range(n):
-            wzv[slot, 0, i] = bz[i] / meta[_BW] - drop
+            wzv[slot, 0, i] = bz[i] / meta[_BW]
             for j in range(wg.shape[1]):
                 wgt[slot, i, j] = wg[slot, j, i]
                 wxt[slot, i, j] = wxv[slot, j, i]
@@ -172,19 +182,71 @@ def _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta,
         meta[_COUNT] = min(meta[_COUNT] + 1.0, float(K))
     meta[_LEN] = 0.0
     meta[_BW] = 0.0
+    count = int(meta[_COUNT])
+    mode = int(cfg[CFG_DESCENT])
+    if mode == DESCENT_SELF:
+        w = np.empty((n, K))
+        for i in range(n):
+            _self_induced(wg, wxv, wzv, count, i, geo[6, i] * geo[6, i], w[i])
+        num = 0.0
+        den = 0.0
+        for k in range(count):
+            for i in range(n):
+                ag = 0.0
+                for j in range(wg.shape[1]):
+                    ag += abs(wg[k, j, i])
+                num += w[i, k] * ag
+                den += ag
+                wzv[k, 0, i] += w[i, k] * duration
+        u_i = -num / den if den > 0.0 else 0.0
+    else:
+        if mode == DESCENT_FIXED:
+            u_i = cfg[CFG_DOWNWASH]
+        else:
+            col = 0 if mode == DESCENT_MOMENTUM else 4
+            nh = int(sc[_HISTN])
+            impulse = 0.0
+            span = 0.0
+            tmax = -math.inf
+            tmin = math.inf
+            for h in range(2 - nh, 2):
+                impulse += hist[h, col]
+                span += hist[h, 1]
+                tmin = min(tmin, hist[h, 2])
+                tmax = max(tmax, hist[h, 3])
+            R, r_in, rho = cfg[CFG_R], cfg[CFG_RIN], cfg[CFG_RHO]
+            area = 0.5 * (tmax - tmin) * (R * R - r_in * r_in)
+            mean = impulse / span if span > 0 else 0.0
+            u_i = math.sqrt(mean / (2.0 * rho * area)) if (mean > 0.0 and rho > 0.0 and area > 0.0) else 0.0
+        drop = u_i * duration
+        for k in range(count):
+            for i in range(n):
+                wzv[k, 0, i] -= drop
+    sc[_DOWNWASH] = u_i
+    bound = cfg[CFG_SHED] != 0.0
+    on_w, on_k = cfg[CFG_ON_W] != 0.0, cfg[CFG_ON_K] != 0.0
     for i in range(n):
+        if bound:  # the restart's jump of the circulation's lag is not shed (Shedding.BOUND)
+            if on_w:
+                for j in range(wagc_x.shape[1]):
+                    gamma_prev[i] += wagc_x[i, j]
+            if on_k:
+                for j in range(kusc_x.shape[1]):
+                    gamma_prev[i] += kusc_x[i, j]
         bz[i] = 0.0
         s[i] = 0.0
         for j in range(wag_x.shape[1]):
             wag_x[i, j] = 0.0
+            wagc_x[i, j] = 0.0
         for j in range(kus_x.shape[1]):
             kus_x[i, j] = 0.0
+            kusc_x[i, j] = 0.0
     sc[_STROKES] += 1.0
     sc[_TREV] = time
     sc[_IMPULSE] = 0.0
+    sc[_WLIMPULSE] = 0.0
     sc[_TMIN] = math.inf
     sc[_TMAX] = -math.inf
-
 
 
 @_jit
@@ -228,10 +290,14 @@ def _wake_input(u_P, u_N, bd, sb, cb, b, a, sweep, rho, exact, turn, pol_on, ver
 
 
 @_jit
-def _advance(x, u_prev, A, rate, i, u, ds):
-    """IndicialState.advance for strip i: exact for u linear in s over the step; returns -sum x_j."""
+def _advance2(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds):
+    """IndicialState.advance for strip i of two inputs through one indicial function (the force ``u`` on
+    states ``x``, the circulation ``uc`` on ``xc``): exact for inputs linear in s over the step.
+    Returns the two outputs -sum x_j."""
     du = u - u_prev[i]
+    duc = uc - uc_prev[i]
     y = 0.0
+    yc = 0.0
     for j in range(A.shape[0]):
         z = ds * rate[j]
         em = math.expm1(-z)
@@ -239,8 +305,12 @@ def _advance(x, u_prev, A, rate, i, u, ds):
         xn = x[i, j] * (1.0 + em) + du * A[j] * ph
         x[i, j] = xn
         y -= xn
+        xcn = xc[i, j] * (1.0 + em) + duc * A[j] * ph
+        xc[i, j] = xcn
+        yc -= xcn
     u_prev[i] = u
-    return y
+    uc_prev[i] = uc
+    return y, yc
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
@@ -262,7 +332,7 @@ def _filament_sums(g, xv, x, c):
 
 @_jit
 def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
-              sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev, gamma_prev,
+              sc, hist, wag_x, wag_u, kus_x, kus_u, wagc_x, wagc_u, kusc_x, kusc_u, s, speed_prev, gamma_prev,
               wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz,
               u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
               out, total, w_N):
@@ -292,7 +362,8 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         d = 0.0 if abs(dx) <= 1e-12 * cfg[CFG_R] else (1.0 if dx > 0.0 else -1.0)
         if d != 0.0 and sc[_DIR] != 0.0 and d != sc[_DIR]:
             reversal = 1
-            _finish_stroke(cfg, sc, hist, wag_x, kus_x, s, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time)
+            _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
+                           wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time)
         if d != 0.0:
             sc[_DIR] = d
     sc[_XREF] = x_ref
@@ -309,7 +380,10 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         meta[_LEN] = m
     row = int(meta[_LEN])
     count = int(meta[_COUNT])
+    shed_bound = cfg[CFG_SHED] != 0.0
+    on_w, on_k = cfg[CFG_ON_W] != 0.0, cfg[CFG_ON_K] != 0.0
     lift = 0.0
+    wakeless = 0.0
     for i in range(n):
         bi, ai, rh = b[i], a[i], rho
         uP, uN, bdi = u_P[i], u_N[i], bd[i]
@@ -355,13 +429,8 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             base = F * cb + par * sb
         else:
             base = F
-        y_w = _advance(wag_x, wag_u, A_w, b_w, i, base, ds)
-        # shed vorticity (eqs. 19-20) into the stroke's buffer
-        gamma = TWO_PI * bi * (uN + bi * bdi * (0.5 - ai))
-        bx[row, i] = x_h + te_arm[i] * cb
-        bg[row, i] = gamma - gamma_prev[i]
-        bz[i] += z_h - te_arm[i] * sb
-        gamma_prev[i] = gamma
+        gamma = TWO_PI * bi * u_Nr  # quasi-steady bound circulation, eqs. (19)-(20)
+        y_w, g_w = _advance2(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds)
         # secondary wakes at the LE through Küssner (A7, A8)
         if count:
             xl = x_h - le_arm[i] * cb
@@ -382,7 +451,19 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             wn = 0.0
             dF_K = 0.0
         w_N[i] = wn
-        y_k = dF_K + _advance(kus_x, kus_u, A_k, b_k, i, dF_K, ds)
+        dg_k = TWO_PI * bi * wn
+        y_k, g_k = _advance2(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, dg_k, ds)
+        y_k += dF_K  # Duhamel with the full psi'_K (errata A7)
+        # shed vorticity into the stroke's buffer (Kelvin; Shedding)
+        if shed_bound:
+            if on_w:
+                gamma += g_w
+            if on_k:
+                gamma += dg_k + g_k
+        bx[row, i] = x_h + te_arm[i] * cb
+        bg[row, i] = gamma - gamma_prev[i]
+        bz[i] += z_h - te_arm[i] * sb
+        gamma_prev[i] = gamma
         arm = bi * (ai - zw)
         if vertical:
             out[2, 0, i], out[2, 1, i], out[2, 2, i] = y_w * cb, y_w * sb, y_w * cb * arm
@@ -399,10 +480,16 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
                     tot += out[c6, q3, i]
             total[q3, i] = tot
         lift += total[0, i] * cb + total[1, i] * sb  # F_V, eq. (130)
+        wN_, wP_ = out[0, 0, i], out[0, 1, i]  # the wakeless lift (Section 6.8) for Descent.WAKELESS_MOMENTUM
+        if pol_on:
+            wN_ += out[1, 0, i]
+            wP_ += out[1, 1, i]
+        wakeless += wN_ * cb + wP_ * sb
     meta[_LEN] = row + 1
     meta[_BW] += 1.0
     if not first:
         sc[_IMPULSE] += lift * dt
+        sc[_WLIMPULSE] += wakeless * dt
     sc[_TMIN] = min(sc[_TMIN], theta)
     sc[_TMAX] = max(sc[_TMAX], theta)
     sc[_STEPS] += 1.0

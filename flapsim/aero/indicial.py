@@ -60,7 +60,8 @@ class IndicialCoefficients:
     def frequency_response(self, k) -> np.ndarray:
         """Response to ``exp(i k s)`` (k the reduced frequency): ``1 - sum A_i k/(k - i b_i)``.
 
-        For the Wagner set this approximates Theodorsen's C(k) (data.md section 3).
+        For the Wagner set this approximates Theodorsen's C(k) = H1(k) / (H1(k) + i H0(k)) (Hankel functions of
+        the second kind).
         """
         k = np.asarray(k, dtype=float)
         return 1.0 - sum(Ai * k / (k - 1j * bi) for Ai, bi in zip(self.A, self.b))
@@ -71,7 +72,9 @@ WAGNER = {
     "paper": IndicialCoefficients("paper", (0.165, 0.335), (0.041, 0.32)),
     "rt_jones": IndicialCoefficients("rt_jones", (0.165, 0.335), (0.0455, 0.3)),
 }
-#: Küssner function: the paper's Sears-Sparks set, eq. (113), and R. T. Jones's (data.md section 3).
+#: Küssner function: the paper's Sears-Sparks set, eq. (113), and R. T. Jones's three-term set
+#: (as given in J. G. Leishman, Principles of Helicopter Aerodynamics, 2nd ed., 2006, Ch. 8), the default:
+#: within 0.015 of the exact function, where the Sears-Sparks set is up to 0.094 off (tests/test_indicial.py).
 KUSSNER = {
     "paper": IndicialCoefficients("paper", (0.5, 0.5), (0.13, 1.0)),
     "rt_jones": IndicialCoefficients("rt_jones", (0.236, 0.513, 0.171), (0.058, 0.364, 2.42)),

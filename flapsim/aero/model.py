@@ -33,6 +33,8 @@ from .wake import SecondaryWake, momentum_downwash
 __all__ = [
     "Components",
     "WagnerDirection",
+    "Shedding",
+    "Descent",
     "AeroConfig",
     "StripKinematics",
     "StripLoads",
@@ -90,6 +92,41 @@ class WagnerDirection(enum.Enum):
     VERTICAL = "vertical"
 
 
+class Shedding(enum.Enum):
+    """Which bound circulation's changes are shed into the returning wake (Kelvin's theorem, Section 6.1).
+
+    ``BOUND`` (default): the circulation the wing carries in the model, the quasi-steady circulation
+    ``Gamma_Q = 2 pi b u_Nr`` (eqs. 19-20) with its Wagner lag and the Küssner-filtered
+    secondary-wake term, each through the same indicial functions as the forces (eqs. 110-116); the
+    jump of the lag when the indicial states restart at a reversal (Section 6.6) is not shed, so a
+    stroke's filament holds what the wing carried.  ``QUASI_STEADY``: the wakeless ``Gamma_Q``, so
+    that the wake depends on the kinematics only (the one-way flow of the paper's Fig. 6; with
+    :attr:`Descent.MOMENTUM` it closes a loop in which the filaments do not weaken as the lift falls).
+    """
+
+    BOUND = "bound"
+    QUASI_STEADY = "quasi-steady"
+
+
+class Descent(enum.Enum):
+    """How the returning-wake filaments move down between strokes.
+
+    ``SELF_INDUCED`` (default): at each reversal every filament moves for the finished stroke's
+    duration at the mean vertical velocity that the filaments induce at its own vortices
+    (:meth:`flapsim.aero.wake.SecondaryWake.self_induced_velocity`): Helmholtz's vortex theorems,
+    the filaments kept straight as in the paper.  ``MOMENTUM``: all drop by ``u_i T/2`` (Section 6.6,
+    errata A8) with ``u_i`` of eq. (118) from the model's own mean lift over the last cycle (errata
+    A9).  ``WAKELESS_MOMENTUM``: the same with the mean of the quasi-steady (+ Polhamus, Section 6.8)
+    lift, the paper's literal one-way flow (constant ``u_i`` once the kinematics are periodic).
+    ``FIXED``: ``u_i`` is :attr:`AeroConfig.downwash`.
+    """
+
+    SELF_INDUCED = "self-induced"
+    MOMENTUM = "momentum"
+    WAKELESS_MOMENTUM = "wakeless-momentum"
+    FIXED = "fixed"
+
+
 BACKENDS = ("auto", "compiled", "reference")
 
 
@@ -138,10 +175,20 @@ class AeroConfig:
     wake_point : float
         Chordwise point where the Wagner and Küssner corrections act, default
         -0.5 (quarter chord, errata A10).
-    wagner, kussner : str or IndicialCoefficients
-        Indicial coefficient sets: ``"paper"`` (eqs. 109, 113; default) or
-        ``"rt_jones"`` (data.md section 3), or your own.
+    wagner : str or IndicialCoefficients
+        Wagner coefficients: ``"paper"`` (eq. 109, W. P. Jones's set; default) or ``"rt_jones"``
+        (R. T. Jones 1940), or your own.  Both are within 0.01 of the exact Wagner function.
+    kussner : str or IndicialCoefficients
+        Küssner coefficients: ``"rt_jones"`` (default: R. T. Jones's three-term set,
+        1 - 0.236 e^-0.058s - 0.513 e^-0.364s - 0.171 e^-2.42s, within 0.015 of the exact Küssner
+        function) or ``"paper"`` (eq. 113, the Sears-Sparks 1941 set, up to 0.094 off for s < 1,
+        e.g. 0.127 against 0.221 at s = 0.25), or your own.  The exact function is the step response
+        of the Sears function referred to the leading edge (``tests/test_indicial.py``).
     wagner_direction : WagnerDirection
+    shedding : Shedding
+        Which circulation the wake is shed from, ``BOUND`` by default (see :class:`Shedding`).
+    descent : Descent
+        How the filaments move down, ``SELF_INDUCED`` by default (see :class:`Descent`).
     remembered_strokes : int
         Secondary-wake filaments kept (finished strokes), >= 1.  Default 10.
     filament_bins : int
@@ -150,9 +197,7 @@ class AeroConfig:
         Core radius of the filament vortices in local semichords, > 0.
         Default 1.0.
     downwash : float or None
-        Fixed downwash u_i (m/s, >= 0) that moves the secondary wakes down, or
-        None (default) for momentum theory, eq. (118), from the mean lift of
-        the last cycle (errata A9).
+        The fixed downwash u_i (m/s, >= 0) of ``descent=Descent.FIXED``; None otherwise.
     swept_area_excludes_root : bool
         For eq. (118): if True the swept sector excludes the disc inboard of
         the active span; default False (the sector Phi R^2 / 2, Fig. 42).
@@ -165,8 +210,10 @@ class AeroConfig:
     polhamus_point: float = -0.5
     wake_point: float = -0.5
     wagner: str | IndicialCoefficients = "paper"
-    kussner: str | IndicialCoefficients = "paper"
+    kussner: str | IndicialCoefficients = "rt_jones"
     wagner_direction: WagnerDirection = WagnerDirection.NORMAL
+    shedding: Shedding = Shedding.BOUND
+    descent: Descent = Descent.SELF_INDUCED
     remembered_strokes: int = 10
     filament_bins: int = 24
     vortex_core: float = 1.0
@@ -182,7 +229,8 @@ class AeroConfig:
         if not (math.isfinite(self.kutta_fraction) and self.kutta_fraction >= 0.0):
             bad("kutta_fraction", "must be a finite number >= 0")
         for name, enum_type in (("suction", S.Suction), ("turn_direction", S.TurnDirection),
-                                ("wagner_direction", WagnerDirection)):
+                                ("wagner_direction", WagnerDirection), ("shedding", Shedding),
+                                ("descent", Descent)):
             if not isinstance(getattr(self, name), enum_type):
                 bad(name, f"must be a {enum_type.__name__}")
         for name in ("polhamus_point", "wake_point"):
@@ -195,10 +243,21 @@ class AeroConfig:
                 bad(name, "must be an integer >= 1")
         if not (math.isfinite(self.vortex_core) and self.vortex_core > 0.0):
             bad("vortex_core", "must be a positive number of semichords")
-        if self.downwash is not None and not (math.isfinite(self.downwash) and self.downwash >= 0.0):
-            bad("downwash", "must be None (momentum theory) or a finite speed >= 0 m/s")
+        if self.descent is Descent.FIXED:
+            if self.downwash is None or not (math.isfinite(self.downwash) and self.downwash >= 0.0):
+                bad("downwash", "must be a finite speed >= 0 m/s with descent=Descent.FIXED")
+        elif self.downwash is not None:
+            bad("downwash", f"is used only with descent=Descent.FIXED (descent is {self.descent.name})")
         _coeffs(self.wagner, WAGNER, "AeroConfig.wagner")
         _coeffs(self.kussner, KUSSNER, "AeroConfig.kussner")
+
+    @classmethod
+    def paper_literal(cls, **changes) -> "AeroConfig":
+        """The paper's one-way wake: the wakeless circulation shed, ``u_i`` from the wakeless mean lift.
+
+        Everything the returning wake does then follows from the kinematics alone (Fig. 6, Section 11.1:
+        "the wake moves under constant downwash velocity u_i")."""
+        return cls(**{"shedding": Shedding.QUASI_STEADY, "descent": Descent.WAKELESS_MOMENTUM, **changes})
 
 
 def _as_strip_array(name: str, value, n: int) -> np.ndarray:
@@ -418,7 +477,7 @@ class WingLoads:
 
 #: Scalars of a WakeState, in the order of its ``sc`` array (shared with flapsim.aero.compiled).
 _SCALARS = ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
-            "lift_impulse", "theta_min", "theta_max", "hist_n")
+            "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse")
 _HIST_N = _SCALARS.index("hist_n")
 _INT_SCALARS = {"steps", "direction", "strokes"}
 
@@ -440,20 +499,25 @@ class WakeState:
     def __init__(self, n: int, config: AeroConfig):
         self.wagner = IndicialState(_coeffs(config.wagner, WAGNER, "wagner"), n)
         self.kussner = IndicialState(_coeffs(config.kussner, KUSSNER, "kussner"), n)
+        # the same indicial functions on the bound circulation, for the shedding (Shedding.BOUND)
+        self.wagner_circ = IndicialState(self.wagner.coeffs, n)
+        self.kussner_circ = IndicialState(self.kussner.coeffs, n)
         self.wake = SecondaryWake(n, config.remembered_strokes, config.filament_bins)
         self.s = np.zeros(n)
         self.speed_prev = np.zeros(n)
         self.gamma_prev = np.zeros(n)
         self.sc = np.zeros(len(_SCALARS))  # the scalars below, in one array shared with the compiled step
-        # (lift impulse N s, duration s, min and max stroke angle rad) of the last two finished strokes,
-        # oldest first; the first 2 - len(history) rows are unused
-        self.hist = np.zeros((2, 4))
+        # (lift impulse N s, duration s, min and max stroke angle rad, wakeless lift impulse N s) of the last
+        # two finished strokes, oldest first; the first 2 - len(history) rows are unused
+        self.hist = np.zeros((2, 5))
         self.reset()
 
     def reset(self) -> None:
         """Back to the state before the first step (the next step starts impulsively)."""
         self.wagner.reset()
         self.kussner.reset()
+        self.wagner_circ.reset()
+        self.kussner_circ.reset()
         self.wake.reset()
         self.s[:] = 0.0
         self.speed_prev[:] = 0.0
@@ -464,8 +528,9 @@ class WakeState:
         self.hist[:] = 0.0
 
     @property
-    def history(self) -> list[tuple[float, float, float, float]]:
-        """(lift impulse N s, duration s, min and max stroke angle rad) of the last finished strokes (<= 2)."""
+    def history(self) -> list[tuple[float, float, float, float, float]]:
+        """(lift impulse N s, duration s, min and max stroke angle rad, wakeless lift impulse N s) of the last
+        finished strokes (<= 2)."""
         n = int(self.sc[_HIST_N])
         return [tuple(float(v) for v in row) for row in self.hist[2 - n:]]
 
@@ -484,6 +549,7 @@ class WakeState:
     lift_impulse = _scalar(7, "lift_impulse")  # of the current stroke, N s
     theta_min = _scalar(8, "theta_min")  # of the current stroke, rad
     theta_max = _scalar(9, "theta_max")
+    wakeless_impulse = _scalar(11, "wakeless_impulse")  # of the current stroke, N s (quasi-steady + Polhamus)
 
     def copy(self) -> "WakeState":
         new = WakeState.__new__(WakeState)
@@ -515,7 +581,8 @@ class WakeState:
     def nbytes(self) -> int:
         """Bytes held by the state arrays (bounded: fixed at construction)."""
         arrays = [self.s, self.speed_prev, self.gamma_prev, self.wagner.x, self.wagner.u_prev,
-                  self.kussner.x, self.kussner.u_prev]
+                  self.kussner.x, self.kussner.u_prev, self.wagner_circ.x, self.wagner_circ.u_prev,
+                  self.kussner_circ.x, self.kussner_circ.u_prev]
         return self.wake.nbytes + sum(a.nbytes for a in arrays)
 
 
@@ -617,6 +684,7 @@ class WingAero:
         wk = state.wake
         args = (self._cfg, self._geo, state.wagner._A, state.wagner._b, state.kussner._A, state.kussner._b,
                 state.sc, state.hist, state.wagner.x, state.wagner.u_prev, state.kussner.x, state.kussner.u_prev,
+                state.wagner_circ.x, state.wagner_circ.u_prev, state.kussner_circ.x, state.kussner_circ.u_prev,
                 state.s, state.speed_prev, state.gamma_prev, wk.gamma, wk.x, wk.z, wk.gamma_t, wk.x_t, wk.meta, wk._bx,
                 wk._bg, wk._bz)
         state.__dict__["_kernel_args"] = (self, args)
@@ -685,11 +753,6 @@ class WingAero:
         base = self._wake_input(u_P, u_N, bd, sb, cb, pol)
         y_w = state.wagner.advance(base, ds)
 
-        # ---- shed vorticity of this step into the stroke's filament ------------
-        gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # bound circulation, eqs. (19)-(20)
-        state.wake.shed(x_te, z_te, gamma - state.gamma_prev)
-        state.gamma_prev[:] = gamma
-
         # ---- secondary wakes: Loewy sum at the LE, through Küssner (A7, A8) ---
         if state.wake.count:
             x_le = x_h - self._le_arm * cb
@@ -700,6 +763,17 @@ class WingAero:
         else:
             w_N = dF_K = self._zeros
         y_k = dF_K + state.kussner.advance(dF_K, ds)  # Duhamel with the full psi'_K (errata A7)
+
+        # ---- shed vorticity of this step into the stroke's filament (Kelvin, Section 6.1) ------
+        gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # quasi-steady bound circulation, eqs. (19)-(20)
+        g_w = state.wagner_circ.advance(gamma, ds)  # its Wagner lag, as for the force (eq. 112)
+        dg_k = (2.0 * math.pi) * b * w_N  # the secondary wake's change of it (u_N -> u_N + w_N)
+        g_k = dg_k + state.kussner_circ.advance(dg_k, ds)  # through psi'_K, as for the force (A7)
+        if cfg.shedding is Shedding.BOUND:
+            comps = cfg.components
+            gamma = gamma + (g_w if comps.wagner else 0.0) + (g_k if comps.kussner else 0.0)
+        state.wake.shed(x_te, z_te, gamma - state.gamma_prev)
+        state.gamma_prev[:] = gamma
 
         # ---- wake corrections, acting at wake_point ----------------------------
         arm = b * (a - cfg.wake_point)
@@ -719,6 +793,8 @@ class WingAero:
         if not first:
             FN, FP, _ = loads._total
             state.lift_impulse += float(np.dot(FN, cb) + np.dot(FP, sb)) * dt  # F_V, eq. (130)
+            wl = loads.array[0] + (loads.array[1] if cfg.components.polhamus else 0.0)  # wakeless (Section 6.8)
+            state.wakeless_impulse += float(np.dot(wl[0], cb) + np.dot(wl[1], sb)) * dt
         state.theta_min = min(state.theta_min, kin.theta)
         state.theta_max = max(state.theta_max, kin.theta)
         state.steps += 1
@@ -726,26 +802,48 @@ class WingAero:
         return loads
 
     def _finish_stroke(self, state: WakeState, time: float) -> None:
-        """Stroke reversal: update u_i, drop the filaments, restart the indicial states."""
+        """Stroke reversal: the stroke's filament closed, the filaments moved down, the indicial states restarted."""
         cfg = self.config
         duration = time - state.t_reversal
-        state._push_history((state.lift_impulse, duration, state.theta_min, state.theta_max))
-        if cfg.downwash is not None:
-            state.downwash = float(cfg.downwash)
+        state._push_history((state.lift_impulse, duration, state.theta_min, state.theta_max, state.wakeless_impulse))
+        wake = state.wake
+        wake.close_stroke()
+        if cfg.descent is Descent.SELF_INDUCED:
+            w = wake.self_induced_velocity(self._delta)
+            wake.descend(w * duration)
+            state.downwash = _mean_descent(w, wake.gamma[: wake.count])
         else:
-            impulse = sum(h[0] for h in state.history)
-            span = sum(h[1] for h in state.history)
-            amplitude = max(h[3] for h in state.history) - min(h[2] for h in state.history)
-            R = self.wing.R
-            r_in = self.wing.r_active if cfg.swept_area_excludes_root else 0.0
-            area = 0.5 * amplitude * (R * R - r_in * r_in)
-            state.downwash = momentum_downwash(impulse / span if span > 0 else 0.0, self.rho, area)
-        state.wake.finish_stroke(state.downwash * duration)  # drop u_i T/2
-        state.wagner.restart()
-        state.kussner.restart()
+            if cfg.descent is Descent.FIXED:
+                state.downwash = float(cfg.downwash)
+            else:
+                column = 0 if cfg.descent is Descent.MOMENTUM else 4
+                impulse = sum(h[column] for h in state.history)
+                span = sum(h[1] for h in state.history)
+                amplitude = max(h[3] for h in state.history) - min(h[2] for h in state.history)
+                R = self.wing.R
+                r_in = self.wing.r_active if cfg.swept_area_excludes_root else 0.0
+                area = 0.5 * amplitude * (R * R - r_in * r_in)
+                state.downwash = momentum_downwash(impulse / span if span > 0 else 0.0, self.rho, area)
+            wake.descend(-state.downwash * duration)  # drop u_i T/2 (A8)
+        if cfg.shedding is Shedding.BOUND:  # the restart's jump of the lag is not shed (see Shedding)
+            comps = cfg.components
+            if comps.wagner:
+                state.gamma_prev -= state.wagner_circ.output()
+            if comps.kussner:
+                state.gamma_prev -= state.kussner_circ.output()
+        for ind in (state.wagner, state.kussner, state.wagner_circ, state.kussner_circ):
+            ind.restart()
         state.s[:] = 0.0
         state.strokes += 1
         state.t_reversal = time
         state.lift_impulse = 0.0
+        state.wakeless_impulse = 0.0
         state.theta_min = math.inf
         state.theta_max = -math.inf
+
+
+def _mean_descent(w: np.ndarray, gamma: np.ndarray) -> float:
+    """Downward speed (m/s) of the filaments, their (count, 1, n) velocities ``w`` averaged with weights |Gamma|."""
+    weight = np.abs(gamma).sum(axis=1, keepdims=True)  # (count, 1, n)
+    total = float(weight.sum())
+    return -float((w * weight).sum()) / total if total > 0.0 else 0.0

@@ -178,10 +178,10 @@ class SecondaryWake:
         self._bg[:m], self._bx[:m] = g, xm
         self._len = m
 
-    def finish_stroke(self, drop: float) -> None:
-        """End the current stroke: all filaments, the new one included, move down by ``drop`` (m)."""
-        if self.count:
-            self.z -= drop
+    def close_stroke(self) -> None:
+        """End the current stroke: its shed vorticity becomes a filament at the stroke's mean shedding height.
+
+        Nothing moves here; :meth:`descend` moves the filaments down afterwards."""
         if self._len:
             g, xm = self._bin(self._len, self.n_bins)
             slot = self.head
@@ -189,12 +189,51 @@ class SecondaryWake:
             self.x[slot] = xm
             self.gamma_t[slot] = g.T
             self.x_t[slot] = xm.T
-            self.z[slot, 0] = self._bz / self._bw - drop
+            self.z[slot, 0] = self._bz / self._bw
             self.head = (slot + 1) % self.gamma.shape[0]
             self.count = min(self.count + 1, self.gamma.shape[0])
         self._len = 0
         self._bz[:] = 0.0
         self._bw = 0.0
+
+    def descend(self, dz) -> None:
+        """Move every held filament by ``dz`` (m, positive up): a number, or per filament and strip, (count, 1, n)."""
+        k = self.count
+        if k:
+            self.z[:k] += dz
+
+    def finish_stroke(self, drop: float) -> None:
+        """End the current stroke, then move all filaments, the new one included, down by ``drop`` (m).
+
+        The prescribed descent of the paper (Section 6.6, errata A8): ``drop = u_i T/2``."""
+        self.close_stroke()
+        self.descend(-drop)
+
+    def self_induced_velocity(self, delta: np.ndarray) -> np.ndarray:
+        """Vertical velocity (m/s, up) at which each held filament moves under the velocity the filaments induce.
+
+        Per strip (the 2-D problem of that radius), the velocity that all held point vortices induce at each
+        vortex (Biot-Savart with the core ``delta``, m, per strip; a vortex induces nothing at its own centre),
+        averaged over the vortices of each filament with weights ``|Gamma|``.  Returns shape (count, 1, n).
+        By Helmholtz's vortex theorems the vortices move with the fluid; the filaments are kept straight
+        (the paper's assumption 15, Section 11.1), so each moves at its vortices' mean speed."""
+        k = self.count
+        out = np.zeros((k, 1, self.n))
+        if k == 0:
+            return out
+        B = self.n_bins
+        g = self.gamma[:k].transpose(2, 0, 1).reshape(self.n, k * B)  # (strip, vortex)
+        x = self.x[:k].transpose(2, 0, 1).reshape(self.n, k * B)
+        z = np.repeat(self.z[:k, 0, :].T, B, axis=1)
+        dx = x[:, :, None] - x[:, None, :]  # (strip, at, from)
+        dz = z[:, :, None] - z[:, None, :]
+        kern = g[:, None, :] / (TWO_PI * (dx * dx + dz * dz + (delta * delta)[:, None, None]))
+        w_z = (kern * dx).sum(axis=2)  # (strip, vortex)
+        a = np.abs(g).reshape(self.n, k, B)
+        wsum = a.sum(axis=2)
+        mean = np.where(wsum > 0.0, (a * w_z.reshape(self.n, k, B)).sum(axis=2) / np.where(wsum > 0.0, wsum, 1.0), 0.0)
+        out[:, 0, :] = mean.T
+        return out
 
     def velocity_at(self, x: np.ndarray, z: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Velocity (m/s) induced by the remembered filaments at (x, z), one point per strip."""

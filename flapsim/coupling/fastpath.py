@@ -23,7 +23,8 @@ OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS = 0, 1, 2, 4
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, dt,
               p_body, E_body, up_local, e_ref, uN_prev, bd_prev,
-              cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev, gamma_prev,
+              cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, wagc_x, wagc_u, kusc_x, kusc_u,
+              s, speed_prev, gamma_prev,
               wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz,
               u_P, u_N, bd, uNd, bdd, beta, P, vec, ang, wrench, out, total, w_N):
     """One accepted step of one wing.  Returns a bit set of REVERSAL, BAD_KINEMATICS, BAD_LOADS.
@@ -99,8 +100,8 @@ def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, d
     vec[3, 0], vec[3, 1], vec[3, 2] = up0, up1, up2
     vec[4, 0], vec[4, 1], vec[4, 2] = H0, H1, H2
     ang[0], ang[1], ang[2] = theta, psi, b_ang
-    status = aero_step(cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, s, speed_prev,
-                       gamma_prev, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
+    status = aero_step(cfg, geo, A_w, b_w, A_k, b_k, sc, hist, wag_x, wag_u, kus_x, kus_u, wagc_x, wagc_u,
+                       kusc_x, kusc_u, s, speed_prev, gamma_prev, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, u_P, u_N, bd, uNd, bdd, beta, theta, psi, dt,
                        out, total, w_N)
     # wrench: sum_i arm_i x (F_N,i E_n - F_P,i E_c) - M E_s, arm from the body's COM
     sN = sP = sM = 0.0
@@ -140,12 +141,14 @@ def wing_step(xpos, xmat, cvel, subtree_com, xipos, body, root, up_body, wind, d
 #: The arrays of one wing in the arena, in the order the kernel reads them: (owner, attribute) in
 #: :func:`_owners`, shape from :func:`_shape`.
 SLOTS = ("cfg", "geo", "A_w", "b_w", "A_k", "b_k", "p_body", "E_body", "up", "e_ref",
-         "sc", "hist", "wag_x", "wag_u", "kus_x", "kus_u", "s", "speed_prev", "gamma_prev",
+         "sc", "hist", "wag_x", "wag_u", "kus_x", "kus_u", "wagc_x", "wagc_u", "kusc_x", "kusc_u",
+         "s", "speed_prev", "gamma_prev",
          "wg", "wxv", "wzv", "wgt", "wxt", "meta", "bx", "bg", "bz", "uN_prev", "bd_prev",
          "kin", "P", "vec", "ang", "wrench", "out", "total", "w_N")
 _HEAD = ("n", "kw", "kk", "K", "M", "cap", "body", "root", "up_body")
 _NH = len(_HEAD)
-(_CFG, _GEO, _AW, _BW, _AK, _BK, _PBODY, _EBODY, _UP, _EREF, _SC, _HIST, _WAGX, _WAGU, _KUSX, _KUSU, _S, _SPEED,
+(_CFG, _GEO, _AW, _BW, _AK, _BK, _PBODY, _EBODY, _UP, _EREF, _SC, _HIST, _WAGX, _WAGU, _KUSX, _KUSU,
+ _WAGCX, _WAGCU, _KUSCX, _KUSCU, _S, _SPEED,
  _GPREV, _WG, _WXV, _WZV, _WGT, _WXT, _META, _BX, _BG, _BZ, _UNPREV, _BDPREV, _KIN, _P, _VEC, _ANG, _WRENCH, _OUT,
  _TOTAL, _WN) = range(len(SLOTS))
 
@@ -156,7 +159,8 @@ def _owners(w):
     return [(aero, "_cfg"), (aero, "_geo"), (st.wagner, "_A"), (st.wagner, "_b"), (st.kussner, "_A"),
             (st.kussner, "_b"), (w, "p_body"), (w, "E_body"), (w, "up_local"), (w, "e_ref"),
             (st, "sc"), (st, "hist"), (st.wagner, "x"), (st.wagner, "u_prev"), (st.kussner, "x"),
-            (st.kussner, "u_prev"), (st, "s"), (st, "speed_prev"), (st, "gamma_prev"),
+            (st.kussner, "u_prev"), (st.wagner_circ, "x"), (st.wagner_circ, "u_prev"), (st.kussner_circ, "x"),
+            (st.kussner_circ, "u_prev"), (st, "s"), (st, "speed_prev"), (st, "gamma_prev"),
             (st.wake, "gamma"), (st.wake, "x"), (st.wake, "z"), (st.wake, "gamma_t"), (st.wake, "x_t"),
             (st.wake, "meta"), (st.wake, "_bx"),
             (st.wake, "_bg"), (st.wake, "_bz"), (w, "u_N_prev"), (w, "beta_dot_prev"),
@@ -226,9 +230,11 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_
             _v(buf, o[_EREF], 3), _v(buf, o[_UNPREV], n), _v(buf, o[_BDPREV], n),
             _v(buf, o[_CFG], o[_GEO] - o[_CFG]), _v(buf, o[_GEO], 8 * n).reshape((8, n)),
             _v(buf, o[_AW], kw), _v(buf, o[_BW], kw), _v(buf, o[_AK], kk), _v(buf, o[_BK], kk),
-            _v(buf, o[_SC], o[_HIST] - o[_SC]), _v(buf, o[_HIST], 8).reshape((2, 4)),
+            _v(buf, o[_SC], o[_HIST] - o[_SC]), _v(buf, o[_HIST], 10).reshape((2, 5)),
             _v(buf, o[_WAGX], n * kw).reshape((n, kw)), _v(buf, o[_WAGU], n),
             _v(buf, o[_KUSX], n * kk).reshape((n, kk)), _v(buf, o[_KUSU], n),
+            _v(buf, o[_WAGCX], n * kw).reshape((n, kw)), _v(buf, o[_WAGCU], n),
+            _v(buf, o[_KUSCX], n * kk).reshape((n, kk)), _v(buf, o[_KUSCU], n),
             _v(buf, o[_S], n), _v(buf, o[_SPEED], n), _v(buf, o[_GPREV], n),
             _v(buf, o[_WG], K * M * n).reshape((K, M, n)), _v(buf, o[_WXV], K * M * n).reshape((K, M, n)),
             _v(buf, o[_WZV], K * n).reshape((K, 1, n)),

@@ -1,0 +1,41 @@
+"""The validation across kinematics (flapsim robofly --sweep / --sensitivity)."""
+
+import json
+import math
+
+import pytest
+
+from flapsim import AeroConfig, Components
+from flapsim import validation as V
+from flapsim.cli import main
+from flapsim.kinematics import ROTATION_TIMINGS
+
+
+@pytest.mark.parametrize("alpha", [10.0, 30.0, 60.0])
+def test_the_steady_revolving_wing_reaches_thin_aerofoil_theory(alpha):
+    """Quasi-steady + Wagner, once the Wagner function has reached 1: per strip F_N = 2 pi rho b U^2 sin a cos a
+    (eq. 23) and the exact suction F_P = 2 pi rho b U^2 sin^2 a (errata A1) resolve to a vertical force
+    2 pi rho b U^2 sin a and no horizontal force (d'Alembert), so C_L = 2 pi sin a and C_D = 0."""
+    cl, cd = V.revolving_wing(alpha, strips=8, config=AeroConfig(components=Components.only("quasi_steady", "wagner")))
+    assert cl == pytest.approx(2 * math.pi * math.sin(math.radians(alpha)), rel=2e-3)
+    assert abs(cd) < 1e-3 * cl
+
+
+def test_measured_fits_at_45_degrees():
+    """Dickinson, Lehmann & Sane 1999's fits at 45 deg: C_L = 1.805, C_D = 1.704 (as quoted with the fits)."""
+    cl, cd = V.sane_dickinson_fit(45.0)
+    assert cl == pytest.approx(1.805, abs=1e-3) and cd == pytest.approx(1.704, abs=1e-3)
+
+
+@pytest.mark.slow
+def test_sweep_every_case_periodic_and_measurements_only_where_published(capsys):
+    assert main(["robofly", "--sweep", "--json"]) == 0
+    table = json.loads(capsys.readouterr().out)
+    assert [r["timing"] for r in table["timings"]] == list(ROTATION_TIMINGS)
+    for r in table["timings"] + table["amplitudes"]:
+        assert 4 <= r["converged_after_cycles"] < 40, r
+        assert ("measured_lift_N" in r) == (r.get("timing") == "advanced"), r
+    small, large = table["amplitudes"]
+    assert large["lift_N"] > small["lift_N"] > 0  # more stroke, more lift
+    rev = {r["alpha_deg"]: r for r in table["revolving"]}
+    assert rev[0]["C_L"] == pytest.approx(0.0, abs=1e-9) and abs(rev[90]["C_L"]) < 1e-6
