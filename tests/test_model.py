@@ -232,7 +232,7 @@ def test_kussner_component_follows_the_gust_through_the_kussner_function(monkeyp
     monkeypatch.setattr(st.wake, "velocity_at", gust)
     st.wake.count = 1  # as if a filament were there, so that the model asks for its velocity
     beta = 0.4
-    A, b = np.array(KUSSNER["paper"].A), np.array(KUSSNER["paper"].b)
+    A, b = np.array(KUSSNER[aero.config.kussner].A), np.array(KUSSNER[aero.config.kussner].b)
     ds = U * dt / WING.b  # semichords per step
     for i in range(400):
         on["flag"] = i >= 50
@@ -248,7 +248,7 @@ def test_kussner_component_follows_the_gust_through_the_kussner_function(monkeyp
             dF = 2 * math.pi * 1.2 * WING.b * U * math.cos(beta) * w * WING.dr  # eq. (23) with u_N + w
             np.testing.assert_allclose(L.components["kussner"].F_N, dF * ramp, rtol=1e-9, atol=1e-15)
             if i == 399:
-                np.testing.assert_allclose(ramp, KUSSNER["paper"].value(s[:, 0] - 0.5 * ds), rtol=1e-3)
+                np.testing.assert_allclose(ramp, KUSSNER[aero.config.kussner].value(s[:, 0] - 0.5 * ds), rtol=1e-3)
         else:
             assert not np.any(L.components["kussner"].F_N)
 

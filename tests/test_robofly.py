@@ -43,7 +43,7 @@ def test_the_periodic_state_does_not_depend_on_the_run_length(stages):
 
 
 def test_stage_by_stage_behaviour_matches_the_paper(stages):
-    lift = {k: r.mean_lift for k, r in stages.items()}
+    lift = {k: r.cycle_mean_lift for k, r in stages.items()}  # periodic state
     # quasi-steady overpredicts by about a factor of two (Section 9.1, Fig. 9)
     assert 1.5 < lift["quasi-steady"] / robofly.MEASURED_LIFT_N < 2.5
     # Polhamus cancels the lift peak at rotation (Figs. 9-11): compare peaks near reversal
@@ -66,9 +66,10 @@ def test_stage_by_stage_behaviour_matches_the_paper(stages):
     assert wag.lift[late_half].mean() > wag.lift[early_half].mean()
     # the secondary wake lowers mid-stroke lift, and is exactly zero in the first stroke (Fig. 14)
     assert lift["+ secondary wake"] < lift["+ primary wake"]
-    first = phase < 1
-    assert not np.any(stages["+ secondary wake"].lift_by["kussner"][first])
-    assert np.any(stages["+ secondary wake"].lift_by["kussner"][~first])
+    sw = stages["+ secondary wake"]
+    first = sw.t * F * 2 < 1
+    assert not np.any(sw.lift_by["kussner"][first])
+    assert np.any(sw.lift_by["kussner"][~first])
     # the Kutta-Joukowski added mass integrates to zero over the cycles: 1/2 of it changes the mean little
     assert abs(lift["+ added mass, 1/2 KJ"] - lift["+ added mass"]) < 0.01 * lift["+ added mass"]
 

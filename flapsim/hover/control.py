@@ -189,7 +189,7 @@ class HoverGains:
     """
 
     rate_hz: float = 68.0
-    position_hz: float = 0.8
+    position_hz: float = 0.55
     position_damping: float = 1.5
     position_integral_hz: float = 0.15
     altitude_hz: float = 1.5

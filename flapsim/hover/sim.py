@@ -71,7 +71,11 @@ class HoverResult:
     tilt_deg : ndarray
     commands : ndarray (n, 6)
         Wingbeat command (amplitude, differential, bias, split, frequency, pitch amplitude).
+    rpy_deg : ndarray (n, 3)
+        Body roll, pitch, yaw, deg.
     summary : dict
+    beat_lift : ndarray
+        Mean vertical aerodynamic force of both wings over each whole wingbeat of the free flight, N.
     """
 
     t: np.ndarray
@@ -81,6 +85,7 @@ class HoverResult:
     commands: np.ndarray
     rpy_deg: np.ndarray
     summary: dict
+    beat_lift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
 
 
 def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
@@ -122,7 +127,14 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     t0 = float(d.time)
     mujoco.mj_forward(m, d)
     n = int(round(sim_s / h))
-    ctrl_every = max(1, int(round(1.0 / (controller.rate_hz * h))))
+    # The controller runs a whole number of times a wingbeat, at fixed wingbeat phases midway between the
+    # stroke reversals at which its commands latch (flapsim.hover.wingbeat.ModulatedWingbeat).  On a
+    # step count instead (147 steps against 294.1 a beat) the update drifted through the latch by half a
+    # beat every 37 s, and the loop's stability with it.
+    per_beat = max(1, int(round(controller.rate_hz / start_cmd.frequency)))
+    next_tick = (math.floor(hb.pattern.phase * per_beat - 0.5) + 1.5) / per_beat
+    update_phases = []
+    beat_lift, beat_now, beat_sum, beat_steps = [], None, 0.0, 0  # aerodynamic vertical force per wingbeat
     events = sorted(sc.events, key=lambda e: e["t"])
     ev_i = 0
     rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy = [], [], [], [], [], []
@@ -142,7 +154,11 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                     sp = Setpoint(tuple(ev["position"]), sp.yaw)
                 ev_i += 1
             sensors.sample(hb.measure())
-            if i % ctrl_every == 0:
+            tick = i == 0 or hb.pattern.phase >= next_tick
+            if tick:
+                if i:
+                    update_phases.append(hb.pattern.phase)
+                    next_tick += 1.0 / per_beat
                 reading = sensors.read(d.time)
                 if reading is not None:
                     cmd = controller.update(reading, sp)
@@ -170,12 +186,19 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                         recorder.log_scalars("attitude_error_rad", last["attitude_error_rad"], names=["x", "y", "z"])
             hb.drive()
             hb.aero.apply(d)
+            beat = int(hb.pattern.phase)
+            if beat != beat_now:
+                if beat_now is not None and beat_steps:
+                    beat_lift.append(beat_sum / beat_steps)
+                beat_now, beat_sum, beat_steps = beat, 0.0, 0
+            beat_steps += 1
             for w in hb.aero.wings:
+                beat_sum += float(w.out.force[2])
                 b = w.body
                 vel = np.zeros(6)
                 _obj_vel(m, d, b, vel)
                 power -= float(w.out.force @ vel[3:] + w.out.torque @ vel[:3]) * h
-            if i % ctrl_every == 0 or i % 7 == 0:
+            if tick or i % 7 == 0:
                 worst_margin = min(worst_margin, hb.joint_limit_margin())
             mujoco.mj_step(m, d)
             if not np.all(np.isfinite(d.qpos)):
@@ -209,6 +232,10 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "trim": tr.as_dict(),
         "open_loop": bool(sc.open_loop),
         "controller": type(controller).__name__,
+        "controller_updates_per_wingbeat": per_beat,
+        # spread of the wingbeat phase (in update periods) at which the controller ran: 0 = locked to the beat
+        "controller_phase_spread": float(np.ptp(np.mod(np.array(update_phases) * per_beat, 1.0)))
+        if update_phases else 0.0,
     }
     if sc.open_loop:
         tilt = np.array(rows_tilt)
@@ -217,7 +244,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         cut = start + int(over[0]) if over.size else len(tilt)  # before the Euler angles flip
         summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
                                               beat_hz=tr.command.frequency)
-    res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary)
+    res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary,
+                      beat_lift=np.array(beat_lift))
     if recorder is not None:
         recorder.close(summary)
     return res
