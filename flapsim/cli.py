@@ -121,6 +121,32 @@ def cmd_robofly(args) -> int:
             return 1
         print(json.dumps(table, indent=2) if args.json else validation.format_table(table))
         return 0
+    if args.wake_log:
+        rows = []
+        try:
+            cfg = None
+            if args.wake != "default":
+                from .aero import AeroConfig, Descent, Shedding
+
+                cfg = {"literal": AeroConfig.paper_literal(kutta_fraction=0.5),
+                       "first-round": AeroConfig(kutta_fraction=0.5, shedding=Shedding.QUASI_STEADY,
+                                                 descent=Descent.MOMENTUM)}[args.wake]
+            robofly.run(kutta_fraction=0.5, config=cfg, timing=args.timing, cycles=args.cycles or 16,
+                        timestep=args.timestep, start_phase=args.start_phase, wake_log=rows)
+        except robofly.RoboflyError as exc:
+            print(f"flapsim robofly: {type(exc).__name__}: {exc}", file=sys.stderr)
+            return 1
+        if args.json:
+            print(json.dumps({"wake": args.wake, "strokes": rows}, indent=2))
+            return 0
+        print(f"the returning wake per stroke ({args.wake} wake, full model with 1/2 KJ; at the max-chord strip; "
+              "filaments newest first)")
+        print(f"{'stroke':>6}{'u_i m/s':>9}{'w_N m/s':>9}{'Kussner N':>10}   filament height m / |Gamma| m^2/s")
+        for r in rows:
+            fil = "  ".join(f"{z:+.3f}/{g:.3f}" for z, g in zip(r["filament_z_m"][:4], r["filament_gamma_m2_s"][:4]))
+            print(f"{r['stroke']:>6}{r['downwash_m_s']:9.4f}{r['mean_w_N_m_s']:9.4f}{r['mean_kussner_lift_N']:10.3f}   "
+                  f"{fil}{' ...' if len(r['filament_z_m']) > 4 else ''}")
+        return 0
     runs = {}
     wall_all = time.perf_counter()
     cycles = args.cycles
@@ -322,6 +348,12 @@ def main(argv=None) -> int:
     r.add_argument("--sweep", action="store_true",
                    help="the validation across kinematics: the seven Sane & Dickinson 2001 rotation timings, stroke "
                         "amplitude 60 and 180 deg, and the steady revolving wing against Sane & Dickinson's fits")
+    r.add_argument("--wake-log", action="store_true",
+                   help="instrument the returning wake of the full model per stroke (u_i, filament heights and "
+                        "strengths, induced velocity, Küssner lift); 16 cycles unless --cycles")
+    r.add_argument("--wake", choices=["default", "literal", "first-round"], default="default",
+                   help="with --wake-log: flapsim's wake, the paper's literal one-way wake, or the first round's "
+                        "drifting one (wakeless shedding, eq. 118 from the model's lift)")
     r.add_argument("--sensitivity", action="store_true",
                    help="how the periodic-state mean lift and drag move with each approximate input")
     r.add_argument("--timestep", type=float, default=None, help="MuJoCo timestep, s (default: the model's 6 ms)")

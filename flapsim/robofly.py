@@ -187,6 +187,7 @@ def run(
     max_cycles: int = MAX_CYCLES,
     tolerance: float = PERIODIC_TOLERANCE,
     model: mujoco.MjModel | None = None,
+    wake_log: list | None = None,
 ) -> RoboflyRun:
     """Fly Robofly for ``cycles`` wingbeats; return the traces.
 
@@ -203,6 +204,7 @@ def run(
     ``wingbeat`` replaces the pattern that ``timing`` and ``start_phase`` give; ``model`` a Robofly
     model of your own (e.g. another planform; ``timestep`` and ``strips`` then unused).
     A diverging run raises :class:`DivergedError`.
+    ``wake_log``, a list, receives one dict per finished stroke (see :class:`WakeLog`).
     """
     if model is None:
         model = _load(timestep, strips)
@@ -246,16 +248,17 @@ def run(
     worst = 0.0
     wall0 = time.perf_counter()
     converged_after = None
+    log = None if wake_log is None or aero is None else WakeLog(aero, wake_log)
     try:
         if not converge:
             worst = _loop(0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag,
-                          lift_by, drag_by)
+                          lift_by, drag_by, log)
             _check_diverged(data, lift, drag, n)
         else:
             calm = 0
             for k in range(max_cycles):
                 worst = max(worst, _loop(k * spc, (k + 1) * spc, data, model, drive, pat, aero, recorder, probe,
-                                         wing_body, t_out, lift, drag, lift_by, drag_by))
+                                         wing_body, t_out, lift, drag, lift_by, drag_by, log))
                 _check_diverged(data, lift, drag, (k + 1) * spc)
                 if k >= 1:
                     calm = calm + 1 if _settled(lift, drag, k, spc, tolerance) else 0
@@ -311,7 +314,44 @@ def _check_diverged(data, lift, drag, n) -> None:
                             f"{bad}); try a smaller --timestep")
 
 
-def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by):
+class WakeLog:
+    """Per-stroke instrumentation of the returning wake, at the wing's maximum-chord strip.
+
+    Each finished stroke appends to ``rows`` a dict: ``stroke`` (its number, from 1), ``t_s`` (time of the
+    reversal that ended it, s), ``downwash_m_s`` (u_i or the filaments' mean descent speed, m/s),
+    ``filament_z_m`` (the held filaments' heights below the wing's hinge, m, newest first),
+    ``filament_gamma_m2_s`` (each filament's summed |Gamma| at that strip, m^2/s, newest first),
+    ``mean_w_N_m_s`` (the mean normal velocity the filaments induced at the leading edge over the stroke,
+    m/s) and ``mean_kussner_lift_N`` (the mean lift of the Küssner component over the stroke, N).
+    """
+
+    def __init__(self, aero, rows: list):
+        self.wing = aero.wings[0]
+        self.ref = int(self.wing.aero._ref)
+        self.rows = rows
+        self._w = self._k = 0.0
+        self._n = 0
+
+    def step(self, kussner_lift: float) -> None:
+        w = self.wing
+        loads = w.out.loads
+        if w.out.reversal and self._n:
+            st, wk = w.state, w.state.wake
+            order = [(wk.head - 1 - j) % wk.count for j in range(wk.count)]
+            self.rows.append({
+                "stroke": int(st.strokes), "t_s": float(st.t_reversal), "downwash_m_s": float(st.downwash),
+                "filament_z_m": [float(wk.z[k, 0, self.ref]) for k in order],
+                "filament_gamma_m2_s": [float(np.abs(wk.gamma[k, :, self.ref]).sum()) for k in order],
+                "mean_w_N_m_s": self._w / self._n, "mean_kussner_lift_N": self._k / self._n})
+            self._w = self._k = 0.0
+            self._n = 0
+        self._w += float(loads.w_N[self.ref])
+        self._k += kussner_lift
+        self._n += 1
+
+
+def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by,
+          log=None):
     worst = 0.0
     adrs = drive.qpos_addresses()
     for i in range(i0, n):
@@ -331,6 +371,8 @@ def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_ou
                 lift_by[c][i], drag_by[c][i] = lv[k], dv[k]
             lift[i] = float(ws.force @ up)
             drag[i] = -float(ws.force @ H) * sgn
+            if log is not None:
+                log.step(lift_by["kussner"][i])
         else:
             mujoco.mj_forward(model, data)
             F = probe.force(data)

@@ -154,3 +154,19 @@ def test_an_impulsive_start_suppresses_the_first_strokes_peak_through_the_wagner
     rest = robofly.run(components=wake, cycles=1.4)
     a, b, _ = _early_peaks(rest, 0.0, 3)
     assert abs(a - b) < 0.01 * b
+
+
+def test_the_wake_log_shows_the_first_rounds_loop_and_the_settled_wake(capsys):
+    """Per stroke, at the max-chord strip: the first round's filaments keep their strength while u_i falls
+    (the loop of issue 11); flapsim's filaments and descent repeat stroke after stroke."""
+    assert main(["robofly", "--wake-log", "--wake", "first-round", "--cycles", "8", "--json"]) == 0
+    old = json.loads(capsys.readouterr().out)["strokes"]
+    g = [r["filament_gamma_m2_s"][0] for r in old[1:]]
+    assert np.ptp(g) < 0.01 * g[0]  # the same strength every stroke (to the servo tracking): wakeless shedding
+    assert old[-1]["downwash_m_s"] < 0.9 * old[1]["downwash_m_s"]  # while u_i falls with the lift
+    assert main(["robofly", "--wake-log", "--cycles", "8", "--json"]) == 0
+    new = json.loads(capsys.readouterr().out)["strokes"]
+    assert len(new) == 15 and len(new[-1]["filament_z_m"]) == 10
+    assert new[-1]["downwash_m_s"] == pytest.approx(new[-3]["downwash_m_s"], rel=1e-3)
+    assert new[-1]["filament_gamma_m2_s"][0] == pytest.approx(new[-3]["filament_gamma_m2_s"][0], rel=1e-3)
+    assert all(z1 > z2 for z1, z2 in zip(new[-1]["filament_z_m"], new[-1]["filament_z_m"][1:]))  # newest highest
