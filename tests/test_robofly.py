@@ -164,9 +164,9 @@ def test_the_wake_log_shows_the_first_rounds_loop_and_the_settled_wake(capsys):
     g = [r["filament_gamma_m2_s"][0] for r in old[1:]]
     assert np.ptp(g) < 0.01 * g[0]  # the same strength every stroke (to the servo tracking): wakeless shedding
     assert old[-1]["downwash_m_s"] < 0.9 * old[1]["downwash_m_s"]  # while u_i falls with the lift
-    assert main(["robofly", "--wake-log", "--cycles", "8", "--json"]) == 0
+    assert main(["robofly", "--wake-log", "--cycles", "12", "--json"]) == 0
     new = json.loads(capsys.readouterr().out)["strokes"]
-    assert len(new) == 15 and len(new[-1]["filament_z_m"]) == 10
+    assert len(new) == 23 and len(new[-1]["filament_z_m"]) == 10
     assert new[-1]["downwash_m_s"] == pytest.approx(new[-3]["downwash_m_s"], rel=1e-3)
     assert new[-1]["filament_gamma_m2_s"][0] == pytest.approx(new[-3]["filament_gamma_m2_s"][0], rel=1e-3)
     assert all(z1 > z2 for z1, z2 in zip(new[-1]["filament_z_m"], new[-1]["filament_z_m"][1:]))  # newest highest
