@@ -40,7 +40,7 @@ def _vehicle(aerodynamics="flapsim", *, strips=None, remembered=None, backend="c
     from .hover.vehicle import Hummingbird
 
     cfg = None if remembered is None else AeroConfig(remembered_strokes=remembered)
-    return Hummingbird(aerodynamics=aerodynamics, strips=strips, config=cfg, backend=backend)
+    return Hummingbird("actuated", aerodynamics=aerodynamics, strips=strips, config=cfg, backend=backend)
 
 
 def _steps_per_stroke(v) -> int:

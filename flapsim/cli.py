@@ -278,18 +278,36 @@ def cmd_hover(args) -> int:
         import dataclasses
 
         sc = dataclasses.replace(sc, controller_kind=args.controller)
-    res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
+    if sc.controller_kind == "lqr" and sc.variant == "robot":
+        print(f"flapsim hover: LQR does not fly the robot yet; use --controller cascaded, or a scenario of an "
+              f"idealised variant (variant = \"actuated\" or \"passive\")", file=sys.stderr)
+        return 2
+    from .coupling import NonFiniteForceError, SimulationDivergedError
+    from .hover.trim import TrimError
+
+    try:
+        res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
+    except TrimError as exc:
+        print(f"flapsim hover: the vehicle cannot be trimmed: {exc}", file=sys.stderr)
+        return 1
+    except (SimulationDivergedError, NonFiniteForceError, FloatingPointError) as exc:
+        print(f"flapsim hover: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
     s = res.summary
     if args.json:
-        print(json.dumps(s, indent=2))
+        print(json.dumps(s, indent=2, allow_nan=False))
         return 0
     tr = s["trim"]
     print(f"{sc.name}: {sc.description} [controller: {s['controller']}]")
     print(f"trim: amplitude {tr['amplitude']:.4f} rad, bias {tr['bias']:+.4f} rad, body pitch "
           f"{tr['body_pitch_deg']:+.2f} deg at {tr['frequency']:g} Hz; residual force "
           f"{max(abs(v) for v in tr['residual_force_N']):.1e} N, moment {max(abs(v) for v in tr['residual_moment_Nm']):.1e} N m")
-    print(f"after {s['settle_after_s']:g} s: position error RMS {100 * s['position_rms_m']:.2f} cm, max "
-          f"{100 * s['position_max_m']:.2f} cm; max tilt {s['max_tilt_deg']:.2f} deg")
+    if s["position_rms_m"] is None:
+        print(f"after {s['settle_after_s']:g} s: nothing to measure, the run ended at {s['sim_s']:g} s "
+              f"(fly longer than the scenario's settle_after_s for the position and tilt figures)")
+    else:
+        print(f"after {s['settle_after_s']:g} s: position error RMS {100 * s['position_rms_m']:.2f} cm, max "
+              f"{100 * s['position_max_m']:.2f} cm; max tilt {s['max_tilt_deg']:.2f} deg")
     print(f"settled (within {100 * s['settle_band_m']:g} cm for good) at {s['settle_s']:.2f} s; mean aerodynamic power "
           f"{s['mean_aero_power_W']:.3f} W; closest joint limit {s['min_joint_limit_margin_rad']:+.3f} rad")
     if "open_loop_growth" in s:
@@ -380,7 +398,8 @@ def main(argv=None) -> int:
                    help="the controller (default: the scenario's controller_kind, cascaded unless it says lqr)")
     h.set_defaults(func=cmd_hover)
     mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes")
-    mo.add_argument("--variant", choices=["actuated", "passive"], default="actuated")
+    mo.add_argument("--variant", choices=["robot", "actuated", "passive"], default="robot",
+                    help="the robot as built (default), or an idealised servo-driven variant")
     mo.add_argument("--beats", type=int, default=1, help="wingbeats per identification run (default 1)")
     mo.add_argument("--json", action="store_true", help="print A, B (with units), the modes and the trim as JSON")
     mo.set_defaults(func=cmd_modes)

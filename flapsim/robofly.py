@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from .aero import COMPONENT_NAMES, AeroConfig, Components
-from .coupling import Aerodynamics
+from .coupling import Aerodynamics, NonFiniteForceError, SimulationDivergedError
 from .coupling.servos import JointServos
 from .kinematics import PitchShape, StrokeShape, WingbeatPattern
 from .paths import model_path
@@ -274,6 +274,10 @@ def run(
             t_out, lift, drag = t_out[:n], lift[:n], drag[:n]
             lift_by = {c: v[:n] for c, v in lift_by.items()}
             drag_by = {c: v[:n] for c, v in drag_by.items()}
+    except (SimulationDivergedError, NonFiniteForceError) as exc:
+        if recorder is not None:
+            recorder.close({"status": "failed", "sim_time_s": float(data.time)})
+        raise DivergedError(f"{exc}") from None
     except BaseException:
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(data.time)})

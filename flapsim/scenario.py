@@ -4,7 +4,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
 
     name = "push"
     description = "a 0.3 m/s lateral kick mid-flight"
-    variant = "actuated"          # or "passive"
+    variant = "robot"             # the robot as built (default); or the idealised "actuated", "passive"
     seconds = 3.0                 # simulated time, s
     seed = 0                      # sensor noise
     open_loop = false             # true: the trim command without feedback
@@ -134,7 +134,7 @@ class Scenario:
 
     name: str = "hover"
     description: str = ""
-    variant: str = "actuated"
+    variant: str = "robot"
     seconds: float = 6.0
     seed: int = 0
     open_loop: bool = False
@@ -204,8 +204,8 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
     if "description" in data:
         kw["description"] = str(data["description"])
     if "variant" in data:
-        if data["variant"] not in ("actuated", "passive"):
-            raise ScenarioError(f"{source}: variant must be 'actuated' or 'passive', got {data['variant']!r}")
+        if data["variant"] not in ("robot", "actuated", "passive"):
+            raise ScenarioError(f"{source}: variant must be 'robot', 'actuated' or 'passive', got {data['variant']!r}")
         kw["variant"] = data["variant"]
     if "seconds" in data:
         kw["seconds"] = _num(f"{source}: seconds", data["seconds"], 0.01, 600.0)
@@ -310,13 +310,26 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
 def load(name_or_path: str | Path) -> Scenario:
     """A scenario by name (``hover``, ``step``, ...: ``scenarios/<name>.toml``) or by path."""
     p = Path(name_or_path)
-    if not p.suffix and not p.exists():
+    # a bare name (no suffix, no folder) is a built-in scenario, even if a file or folder of that name
+    # happens to lie in the working directory; give a path (./hover.toml) for a file of your own
+    if not p.suffix and len(p.parts) == 1:
         p = SCENARIOS_DIR / f"{name_or_path}.toml"
     if not p.is_file():
         known = ", ".join(sorted(x.stem for x in SCENARIOS_DIR.glob("*.toml")))
-        raise ScenarioError(f"no scenario file {p} (scenarios: {known})")
+        what = "is a folder, not a scenario file" if p.is_dir() else "does not exist"
+        raise ScenarioError(f"no scenario file {p}: it {what} (built-in scenarios: {known})")
     try:
-        data = tomllib.loads(p.read_text())
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot be read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{p}: not a UTF-8 text file (byte {exc.start}); scenario files are TOML") from None
+    if "\x00" in text:
+        raise ScenarioError(f"{p}: a binary file (it holds NUL bytes); scenario files are TOML")
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{p}: not valid TOML: {exc}") from None
     return from_dict(data, source=str(p))

@@ -106,8 +106,6 @@ def rollout(job: tuple) -> dict:
     effort_weight)``.  Top level and pure, so that process pools and Ray can ship it."""
     kind, gains, case, seconds, effort_weight = job
     from .hover import sim
-    from .hover.wingbeat import LIMITS
-
     sc = _case_scenario(case)
     sc = dataclasses.replace(sc, controller_kind=kind, **({"lqr": dict(gains)} if kind == "lqr"
                                                            else {"gains": {**sc.gains, **dict(gains)}}))
@@ -120,8 +118,9 @@ def rollout(job: tuple) -> dict:
     if bad.size:
         flown = bad[0] / max(len(err), 1)
         return {"cost": 1000.0 + 100.0 * (1.0 - flown), "failed": f"left the box at t = {res.t[bad[0]]:.3f} s"}
-    span = np.array([hi - lo for lo, hi in LIMITS.values()])
-    t0 = np.array([res.summary["trim"][n] for n in LIMITS])
+    limits = res.command_limits
+    span = np.array([hi - lo for lo, hi in limits.values()])
+    t0 = np.array([res.summary["trim"][n] for n in limits])
     effort = float(np.mean(np.sum(((res.commands - t0) / span) ** 2, axis=1)))
     rms = float(np.sqrt(np.mean(err ** 2)))
     # RMS, not max: the max is the start's own tilt in a tilt case and would hide a sustained rocking

@@ -105,7 +105,7 @@ def _hummingbird(backend):
     from flapsim.hover.vehicle import Hummingbird
     from flapsim.hover.wingbeat import WingbeatCommand
 
-    v = Hummingbird(backend=backend, wind=lambda t: np.array([0.3 * math.sin(40 * t), 0.0, -0.2]))
+    v = Hummingbird("actuated", backend=backend, wind=lambda t: np.array([0.3 * math.sin(40 * t), 0.0, -0.2]))
     v.reset(WingbeatCommand(), rpy=(0.05, -0.1, 0.2), velocity=(0.1, 0.0, 0.05))
     return v
 

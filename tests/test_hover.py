@@ -113,17 +113,22 @@ def test_controller_output_saturates():
 @pytest.fixture(scope="module")
 def trimmed():
     sc = scenario_mod.load("hover")
+    assert sc.variant == "robot"
     return sim.trim_for(sc.variant, sc.aero_config())
 
 
 def test_trim_balances_the_weight(trimmed):
+    """The default vehicle is the robot: its trim is a voltage (within Flappy's 18 V supply)."""
     assert np.max(np.abs(trimmed.residual[:3])) < 0.005 * trimmed.weight
     assert np.max(np.abs(trimmed.residual[3:])) < 0.005 * trimmed.weight * 0.01
-    assert 0.5 < trimmed.command.amplitude < 1.55
+    assert 0.0 < trimmed.command.amplitude < 18.0
 
 
-def test_symmetric_flapping_gives_no_roll_or_yaw_moment(trimmed):
-    hb = Hummingbird()
+def test_symmetric_flapping_gives_no_roll_or_yaw_moment():
+    """On the mirror-symmetric idealised vehicle (the robot's torso is not quite: its centre of mass sits
+    0.8 um off the plane of symmetry, flapper_sc_nominal.urdf, which gives it a 1e-7 N m roll moment)."""
+    hb = Hummingbird("actuated")
+    trimmed = sim.trim_for("actuated", scenario_mod.load("hover").aero_config())
     M = trim.mean_wrench(hb, trimmed.command, body_pitch=trimmed.body_pitch, free=False)
     pitch_scale = abs(trimmed.derivatives[2, 2]) * 0.01  # the pitch moment of 0.01 rad of bias
     assert abs(M[3]) < 1e-9 * pitch_scale and abs(M[5]) < 1e-9 * pitch_scale

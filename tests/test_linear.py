@@ -64,7 +64,7 @@ def test_hover_model_is_symmetric_and_its_kinematic_rows_are_right(model):
 def test_thrust_derivative_matches_the_trims_held_body_measurement(model):
     tr = model.trim
     dFz_dA = tr.derivatives[0, 0]  # N/rad, body held (trim.solve)
-    mass = Hummingbird().mass
+    mass = Hummingbird("actuated").mass
     # the trim measures it with the body held, the model in free flight (the body recoils under the wings and
     # starts to climb within the window): measured 14 % apart with the wake settled, 5 % after one wingbeat
     assert model.B[linear.STATES.index("vz"), 0] == pytest.approx(dFz_dA / mass, rel=0.2)
@@ -72,7 +72,7 @@ def test_thrust_derivative_matches_the_trims_held_body_measurement(model):
 
 def test_linear_model_predicts_the_full_simulation_over_six_wingbeats(model):
     tr = model.trim
-    v = Hummingbird()
+    v = Hummingbird("actuated")
     T = 6 / tr.command.frequency
     for j, amp, watch in ((linear.STATES.index("roll"), 0.02, ("y", "vy", "roll", "p")),
                           (linear.STATES.index("vx"), 0.05, ("x", "vx"))):
@@ -123,7 +123,7 @@ def test_lqr_recovers_from_tilt_and_push_like_the_cascaded_controller():
     from flapsim.hover import sim
 
     for name in ("tilt", "push"):
-        sc = dataclasses.replace(scenario.load(name), controller_kind="lqr")
+        sc = dataclasses.replace(scenario.load(name), controller_kind="lqr", variant="actuated")
         s = sim.run(sc).summary
         assert s["controller"] == "LQRHover"
         assert s["position_max_m"] < 0.05 and s["settle_s"] < 1.5, (name, s)

@@ -7,7 +7,8 @@
 """
 
 from .declaration import PREFIX, DeclarationError, WingDeclaration, parse_declarations
-from .session import MIN_STEPS_PER_WINGBEAT, Aerodynamics, DmControlHook, NonFiniteForceError, WingState
+from .session import (MIN_STEPS_PER_WINGBEAT, Aerodynamics, DmControlHook, NonFiniteForceError, SimulationDivergedError,
+                      WingState)
 
 __all__ = [
     "Aerodynamics",
@@ -16,6 +17,7 @@ __all__ = [
     "MIN_STEPS_PER_WINGBEAT",
     "NonFiniteForceError",
     "PREFIX",
+    "SimulationDivergedError",
     "WingDeclaration",
     "WingState",
     "parse_declarations",

@@ -230,8 +230,11 @@ def _span_extent(model, body: int, origin: np.ndarray, span: np.ndarray) -> tupl
     return best, best_name
 
 
-def parse_declarations(model: mujoco.MjModel) -> list[WingDeclaration]:
-    """Every ``flapsim.wing.*`` declaration of ``model``, validated and resolved."""
+def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> list[WingDeclaration]:
+    """Every ``flapsim.wing.*`` declaration of ``model``, validated and resolved.
+
+    ``density`` (kg/m^3) is the fluid's, by default the model's ``opt.density``."""
+    density = float(model.opt.density) if density is None else float(density)
     decls = []
     texts = [(n, d) for n, d in _texts(model) if n.startswith(PREFIX)]
     near = [n for n, _ in _texts(model) if "flapsim" in n.lower() and not n.startswith(PREFIX)]
@@ -241,9 +244,9 @@ def parse_declarations(model: mujoco.MjModel) -> list[WingDeclaration]:
         raise DeclarationError(
             f"the model declares no wing: add <custom><text name='{PREFIX}<name>' data='body=...; planform=...'/>"
         )
-    if not (math.isfinite(model.opt.density) and model.opt.density > 0.0):
+    if not (math.isfinite(density) and density > 0.0):
         raise DeclarationError(
-            f"the fluid density is {model.opt.density}: set <option density='...'/> to the fluid's density in kg/m^3"
+            f"the fluid density is {density}: set <option density='...'/> to the fluid's density in kg/m^3"
         )
     used_bodies: dict[int, str] = {}
     for element, data in texts:

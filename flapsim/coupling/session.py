@@ -23,7 +23,16 @@ or restoring an earlier state) resets the wake state.
 flapsim owns the ``xfrc_applied`` rows of the wing bodies: they are
 overwritten at every call.  MuJoCo's own fluid model is switched off (the
 density is read, then ``opt.density`` and ``opt.viscosity`` are set to 0 in
-the model flapsim is given) so that it does not act on top.
+the model flapsim is given) so that it does not act on top.  flapsim keeps
+what it changed in a model (the density, the stabiliser's armature) with the
+model, so that a second :class:`Aerodynamics` of the same model binds to the
+same fluid and adds no armature twice.
+
+One :class:`Aerodynamics` carries the wake state of one simulation: stepping a
+second ``MjData`` with it is an error (bind one per ``MjData``).  MuJoCo's
+automatic reset of a diverged simulation (bad acceleration) is an error, not a
+user reset.  The integrator and timestep are read at every step, so changing
+them after binding (as MuJoCo's viewer lets one) is handled.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ import ctypes
 import math
 import sys
 import warnings
+import weakref
 from typing import Callable
 
 import mujoco
@@ -42,7 +52,8 @@ from ..aero import COMPONENT_NAMES, AeroConfig, StripKinematics, WingAero, WingL
 from ..aero.model import resolve_backend
 from .declaration import WingDeclaration, parse_declarations
 
-__all__ = ["Aerodynamics", "DmControlHook", "NonFiniteForceError", "WingState", "MIN_STEPS_PER_WINGBEAT"]
+__all__ = ["Aerodynamics", "DmControlHook", "NonFiniteForceError", "SimulationDivergedError", "WingState",
+           "MIN_STEPS_PER_WINGBEAT"]
 
 #: Fewer steps per wingbeat than this and the mean lift moves by more than 1 % (measured on Robofly,
 #: see README "Convergence"); a warning is given below it.
@@ -50,6 +61,14 @@ MIN_STEPS_PER_WINGBEAT = 200
 
 
 fastpath = None  # flapsim.coupling.fastpath, imported with the first compiled session (numba)
+
+#: What flapsim changed in each model it bound: {"density", "viscosity"} as the user gave them, and the
+#: artificial armature added per dof {dof: inertia}.  Kept with the model (weakly), not with a binding.
+_BOUND_MODELS: "weakref.WeakKeyDictionary[mujoco.MjModel, dict]" = weakref.WeakKeyDictionary()
+
+
+class SimulationDivergedError(RuntimeError):
+    """MuJoCo reset a diverged simulation (bad acceleration): the run's results after that are not valid."""
 fastpath_REVERSAL = 1  # the status bit of a stroke reversal (= fastpath.REVERSAL, without importing numba)
 
 
@@ -229,9 +248,15 @@ class Aerodynamics:
     def __init__(self, model: mujoco.MjModel, *, config: AeroConfig | None = None,
                  wind: np.ndarray | Callable[[float], np.ndarray] | None = None,
                  stabilise_added_mass: bool = True, backend: str = "auto"):
-        decls = parse_declarations(model)
         self.model = model
-        self.rho = float(model.opt.density)
+        bound = _BOUND_MODELS.get(model)
+        if bound is None or float(model.opt.density) > 0.0:  # the model's own fluid (again, if the user set it)
+            bound = {"density": float(model.opt.density), "viscosity": float(model.opt.viscosity),
+                     "armature": {} if bound is None else bound["armature"]}
+        decls = parse_declarations(model, density=bound["density"])
+        _BOUND_MODELS[model] = bound
+        self._bound = bound
+        self.rho = bound["density"]
         self.config = AeroConfig() if config is None else config
         model.opt.density = 0.0
         model.opt.viscosity = 0.0
@@ -257,6 +282,8 @@ class Aerodynamics:
         self._pending_stages = 0
         self._error: BaseException | None = None
         self._warned_resolution = False
+        self._data_addr = None  # the MjData whose wake state this binding carries
+        self._badqacc = 0  # MuJoCo's bad-acceleration warnings seen so far
         self.steps = 0
         self._init_reference()
         self._arena = None
@@ -333,7 +360,14 @@ class Aerodynamics:
         self._stab_dofs = np.array(dofs, dtype=int)
         self._stab_inertia = np.array(inertia)
         self._stab_torque = np.zeros(len(dofs))
-        m.dof_armature[self._stab_dofs] += self._stab_inertia
+        added = self._bound.setdefault("armature", {})
+        for dof, inertia in zip(self._stab_dofs, self._stab_inertia):
+            # a second binding of the same model finds the armature already there: it adds only the difference
+            extra = float(inertia) - added.get(int(dof), 0.0)
+            if extra > 0.0:
+                m.dof_armature[dof] += extra
+                added[int(dof)] = float(inertia)
+        self._stab_inertia = np.array([added[int(d)] for d in self._stab_dofs])
 
     def add_observer(self, fn: Callable[["Aerodynamics", mujoco.MjData], None]) -> None:
         """Call ``fn(aero, data)`` after every accepted step's loads are computed (for logging).
@@ -376,6 +410,24 @@ class Aerodynamics:
         """
         if self._error is not None:
             raise self._error
+        opt = self.model.opt
+        self._h = float(opt.timestep)  # read every step: the viewer lets a user change them
+        self._rk4 = int(opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4)
+        addr = data._address
+        if self._data_addr is not None and addr != self._data_addr and self._t_commit is not None:
+            raise RuntimeError(
+                "this Aerodynamics carries the wake state of another MjData: bind one Aerodynamics per MjData "
+                "(Aerodynamics(model) again for each simulation)")
+        self._data_addr = addr
+        bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        if bad < self._badqacc:  # mj_resetData clears the counters: a user reset
+            self._badqacc = bad
+        if bad > self._badqacc:
+            self._badqacc = bad
+            self._error = SimulationDivergedError(
+                f"MuJoCo reset the simulation after a bad acceleration (warning {bad}, now at t = {data.time:.6g} s): "
+                f"it diverged; try a smaller timestep (now {self._h:g} s)")
+            raise self._error
         t = float(data.time)
         eps = 1e-9 * self._h + 1e-12 * abs(t)
         tc = self._t_commit
@@ -398,7 +450,7 @@ class Aerodynamics:
         if self._stab_dofs.size and self._arena is None:
             # cancel the artificial inertia with last step's acceleration (0 after a reset); the compiled
             # step does this itself
-            self._stab_torque = self._stab_inertia * (data.qacc[self._stab_dofs] if tc is not None else 0.0)
+            self._stab_torque = self._stab_inertia * (data.qacc_warmstart[self._stab_dofs] if tc is not None else 0.0)
         self._have_prev = tc is not None
         self._advance(data, t, dt)
         self._t_commit = t
@@ -440,7 +492,7 @@ class Aerodynamics:
         views = self._views
         if views is None or views[0] is not data:
             views = self._views = (data, (data.xpos, data.xmat, data.cvel, data.subtree_com, data.xipos,
-                                          data.xfrc_applied, data.qacc, data.qfrc_applied, self._stab_dofs,
+                                          data.xfrc_applied, data.qacc_warmstart, data.qfrc_applied, self._stab_dofs,
                                           self._stab_inertia, self._stab_torque))
         self._any_status = self._arena.step(*views[1], self._have_prev, self._wind_now, dt)
         if self._any_status:  # a reversal, or a failure to report
@@ -530,7 +582,12 @@ class Aerodynamics:
         if not strokes:
             return
         hist = list(strokes[0].history)  # the last two strokes
-        beat = hist[0][1] + hist[1][1]
+        d0, d1 = hist[0][1], hist[1][1]
+        steady = 0.8 * d1 <= d0 <= 1.25 * d1
+        swept = min(h[3] - h[2] for h in hist) > 0.05  # rad: a stroke, not a chattering or undriven wing
+        if not (steady and swept):  # not (yet) a wingbeat: no verdict
+            return
+        beat = d0 + d1
         if beat / self._h < MIN_STEPS_PER_WINGBEAT:
             self._warned_resolution = True
             warnings.warn(

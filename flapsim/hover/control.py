@@ -204,6 +204,16 @@ class HoverGains:
     integral_band_m: float = 0.04
     reference_hz: float = 0.6
 
+    @classmethod
+    def for_variant(cls, variant: str, **overrides) -> "HoverGains":
+        """The default gains of a vehicle variant, with ``overrides``.
+
+        The robot (motor-driven, passive pitch) gets a slower attitude loop (2.5 Hz: at 4 Hz its pitch loop,
+        acting through the bias voltage, saturated at +-3.5 V in a limit cycle) with more position integral
+        (0.4 Hz: its held-body trim leaves a pitch-moment offset in free flight) and the 0.8 Hz position loop."""
+        base = {"robot": {"attitude_hz": 2.5, "position_integral_hz": 0.4, "position_hz": 0.8}}.get(variant, {})
+        return cls(**{**base, **overrides})
+
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)

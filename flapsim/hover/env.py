@@ -141,8 +141,11 @@ class HoverTask(composer.Task):
 
     def __init__(self, trim, *, variant: str = "actuated", options: TaskOptions | None = None,
                  config: AeroConfig | None = None):
-        if variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
+        from .vehicle import SERVO_VARIANTS
+
+        if variant not in SERVO_VARIANTS:
+            raise ValueError(f"the dm_env task flies the idealised servo-driven variants {', '.join(SERVO_VARIANTS)} "
+                             f"(the robot's voltage action is not there yet), got {variant!r}")
         self.options = options or TaskOptions()
         self.trim = trim
         self.variant = variant

@@ -144,6 +144,8 @@ class LinearModel:
     Gamma: np.ndarray
     period: float
     trim: Trim
+    inputs: tuple = INPUTS  # the columns of B: the command type's inputs
+    input_units: tuple = INPUT_UNITS
 
     def discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(Ad, Bd)`` of the model sampled every ``dt`` seconds with the input held (zero-order hold)."""
@@ -200,8 +202,8 @@ class LinearModel:
         return "\n".join(lines)
 
     def as_dict(self) -> dict:
-        return {"states": list(STATES), "state_units": list(STATE_UNITS), "inputs": list(INPUTS),
-                "input_units": list(INPUT_UNITS), "A": self.A.tolist(), "B": self.B.tolist(),
+        return {"states": list(STATES), "state_units": list(STATE_UNITS), "inputs": list(self.inputs),
+                "input_units": list(self.input_units), "A": self.A.tolist(), "B": self.B.tolist(),
                 "period_s": self.period,
                 "modes": {name: [{"eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag], "kind": m.kind,
                                   "period_s": m.period_s, "time_s": m.time_s, "states": list(m.states)}
@@ -254,10 +256,13 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
 
 
 def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None) -> LinearModel:
-    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + 6) + 1 runs."""
+    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + k) + 1 runs
+    for the k inputs of the trim's command type (6 wingbeat inputs; the robot's 4 voltage inputs)."""
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
-    n, k = len(STATES), len(INPUTS)
+    ctype = type(trim.command)
+    inputs, units, input_steps = tuple(ctype.LIMITS), ctype.UNITS, ctype.FD_STEPS
+    n, k = len(STATES), len(inputs)
     X0p, X0m, XTp, XTm = (np.zeros((n, n)) for _ in range(4))
     for j, step in enumerate(STATE_STEPS):
         if progress:
@@ -269,9 +274,9 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
     Phi = (XTp - XTm) @ np.linalg.inv(X0p - X0m)  # from the measured starts: exact for any start offsets
     Gamma = np.zeros((n, k))
     ref0, refT = _fly(vehicle, trim, trim.command, np.zeros(n), beats, settle)
-    for j, (name, step) in enumerate(zip(INPUTS, INPUT_STEPS)):
+    for j, (name, step) in enumerate(zip(inputs, input_steps)):
         if progress:
-            progress(f"linearise: input {name} +-{step:g} {INPUT_UNITS[j]}")
+            progress(f"linearise: input {name} +-{step:g} {units[j]}")
         runs = []
         for sign in (1, -1):
             cmd = trim.command.changed(**{name: sign * step})
@@ -283,7 +288,8 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
     M = np.eye(n + k)
     M[:n, :n], M[:n, n:] = Phi, Gamma
     L = logm(M) / T
-    return LinearModel(A=L[:n, :n], B=L[:n, n:], Phi=Phi, Gamma=Gamma, period=T, trim=trim)
+    return LinearModel(A=L[:n, :n], B=L[:n, n:], Phi=Phi, Gamma=Gamma, period=T, trim=trim, inputs=inputs,
+                       input_units=tuple(units))
 
 
 # ---- LQR -----------------------------------------------------------------------------------------------
@@ -363,12 +369,14 @@ class LQRWeights:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"LQR weight {f.name} must be a positive number, got {v!r}")
 
-    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+    def matrices(self, limits=None) -> tuple[np.ndarray, np.ndarray]:
+        """Q and R; ``limits`` are the command type's input ranges (default the wingbeat command's)."""
         from .wingbeat import LIMITS
 
+        limits = LIMITS if limits is None else limits
         dev = np.array([self.position_m] * 3 + [self.velocity_m_s] * 3 + [self.angle_rad] * 2 + [self.yaw_rad]
                        + [self.rate_rad_s] * 3 + [self.integral_m_s] * 3)  # the last three: LQI integrals
-        span = np.array([LIMITS[n][1] - LIMITS[n][0] for n in CONTROLS])
+        span = np.array([limits[n][1] - limits[n][0] for n in CONTROLS])
         return np.diag(1.0 / dev ** 2), np.diag(1.0 / (self.input_fraction * span) ** 2)
 
 
@@ -384,7 +392,7 @@ class LQRHover:
         self.model = model
         self.weights = weights or LQRWeights()
         self.rate_hz = self.weights.rate_hz
-        Q, R = self.weights.matrices()
+        Q, R = self.weights.matrices(type(model.trim.command).LIMITS)
         dt = 1.0 / self.rate_hz
         Ad, Bd = model.discrete(dt)
         Bd = Bd[:, :len(CONTROLS)]

@@ -52,9 +52,15 @@ def make_controller(scenario, mass: float, progress=None):
                            sc.open_loop_after_s)
     if sc.controller_kind == "lqr":
         from .linear import LQRHover, LQRWeights
+        from .vehicle import SERVO_VARIANTS
+
+        if sc.variant not in SERVO_VARIANTS:
+            raise ValueError(f"scenario {sc.name}: LQR does not fly the {sc.variant} vehicle yet (its design on the "
+                             f"robot's linear model tumbles in flight); use the cascaded controller, or an idealised "
+                             f"variant: {', '.join(SERVO_VARIANTS)}")
 
         return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights(**sc.lqr))
-    return CascadedHover(HoverGains(**sc.gains), mass=mass)
+    return CascadedHover(HoverGains.for_variant(sc.variant, **sc.gains), mass=mass)
 
 
 @dataclasses.dataclass
@@ -86,6 +92,7 @@ class HoverResult:
     rpy_deg: np.ndarray
     summary: dict
     beat_lift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    command_limits: dict = dataclasses.field(default_factory=dict)  # the command type's input ranges
 
 
 def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
@@ -221,9 +228,10 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "variant": sc.variant,
         "sim_s": float(d.time) - t0,
         "wall_s": wall,
-        "position_rms_m": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else float("nan"),
-        "position_max_m": float(np.max(err[after])) if np.any(after) else float("nan"),
-        "max_tilt_deg": float(np.max(np.array(rows_tilt)[after])) if np.any(after) else float("nan"),
+        # None (JSON null) when the run ends before settle_after_s: there is no window to measure
+        "position_rms_m": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else None,
+        "position_max_m": float(np.max(err[after])) if np.any(after) else None,
+        "max_tilt_deg": float(np.max(np.array(rows_tilt)[after])) if np.any(after) else None,
         "settle_s": settle,
         "settle_band_m": band,
         "settle_after_s": sc.settle_after_s,
@@ -245,7 +253,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
                                               beat_hz=tr.command.frequency)
     res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary,
-                      beat_lift=np.array(beat_lift))
+                      beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
     if recorder is not None:
         recorder.close(summary)
     return res

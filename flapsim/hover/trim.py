@@ -61,8 +61,8 @@ class Trim:
 
     def as_dict(self) -> dict:
         return {
-            **{k: float(v) for k, v in zip(("amplitude", "differential", "bias", "split_cycle", "frequency",
-                                            "pitch_amplitude"), self.command.as_tuple())},
+            **{k: float(v) for k, v in dataclasses.asdict(self.command).items()},
+            "frequency": float(self.command.frequency),
             "body_pitch_deg": math.degrees(self.body_pitch),
             "residual_force_N": [float(v) for v in self.residual[:3]],
             "residual_moment_Nm": [float(v) for v in self.residual[3:]],
@@ -129,9 +129,14 @@ class TrimError(RuntimeError):
     """The vehicle cannot be trimmed within the wingbeat limits."""
 
 
-def _with(cmd: WingbeatCommand, **changes) -> WingbeatCommand:
-    """``cmd`` with ``changes``, saturated at the wingbeat limits."""
-    return WingbeatCommand.saturated(**{**dataclasses.asdict(cmd), **changes})
+def _with(cmd, **changes):
+    """``cmd`` (a WingbeatCommand or VoltageCommand) with ``changes``, saturated at its limits."""
+    return type(cmd).saturated(**{**dataclasses.asdict(cmd), **changes})
+
+
+def _steps(cmd) -> dict:
+    """Finite-difference steps of each input of ``cmd``'s type, in its units."""
+    return type(cmd).TRIM_STEPS
 
 
 def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: int, settle: int, tol_force: float,
@@ -148,12 +153,15 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
         evals += 1
         w = mean_wrench(vehicle, c, body_pitch=p, beats=beats, settle=settle)
         if progress:
-            progress(f"trim: amplitude {c.amplitude:.4f} rad, bias {c.bias:+.4f} rad, body pitch "
+            unit = "rad" if isinstance(c, WingbeatCommand) else "V"
+            progress(f"trim: amplitude {c.amplitude:.4f} {unit}, bias {c.bias:+.4f} {unit}, body pitch "
                      f"{math.degrees(p):+.2f} deg -> F_z {w[2]:+.5f} N, F_x {w[0]:+.5f} N, M_y {w[4]:+.3e} N m")
         return w, np.array([w[2] / weight, w[0] / weight, w[4] / (weight * 0.01)])
 
     x = np.array([cmd.amplitude, cmd.bias, pitch])
-    steps = np.array([0.02, 0.02, 0.02])
+    st = _steps(cmd)
+    steps = np.array([st["amplitude"], st["bias"], 0.02])
+    max_step = np.array([type(cmd).TRIM_MAX_STEP] * 2 + [0.2])
     wrench, r = residual(cmd, pitch)
     for _ in range(max_iter):
         if np.all(np.abs(r) < tol_force):
@@ -165,7 +173,7 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
             _, rk = residual(_with(cmd, amplitude=xk[0], bias=xk[1]), xk[2])
             J[:, k] = (rk - r) / steps[k]
         dx = np.linalg.solve(J, -r)
-        scale = min(1.0, 0.2 / max(np.max(np.abs(dx)), 1e-12))  # no step larger than 0.2 rad
+        scale = min(1.0, float(np.min(max_step / np.maximum(np.abs(dx), 1e-12))))  # no step beyond max_step
         # backtracking: accept the step only if the residual shrinks (the response is far from linear when
         # the step is large, as for the passive hinge), else halve it, at most four times
         for _ in range(5):
@@ -198,7 +206,10 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
     the force residuals (of the weight); the moment tolerance is that times
     the weight times 1 cm.
     """
-    cmd, pitch, evals = start or WingbeatCommand(amplitude=1.0), 0.0, 0
+    if start is None:
+        start = WingbeatCommand(amplitude=1.0) if vehicle.command_type is WingbeatCommand else \
+            vehicle.command_type(amplitude=9.0)
+    cmd, pitch, evals = start, 0.0, 0
     for s in ((1, settle) if settle > 1 else (settle,)):  # continuation in the wake's development
         cmd, pitch, wrench, n = _newton(vehicle, cmd, pitch, beats=beats, settle=s, tol_force=tol_force,
                                         max_iter=max_iter, progress=progress)
@@ -207,7 +218,7 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
     held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, settle=settle, free=False)
     evals += 1
     D = np.empty((4, 4))
-    for k, (name, step) in enumerate(zip(INPUTS, (0.02, 0.04, 0.02, 0.02), strict=True)):
+    for k, (name, step) in enumerate((n, _steps(cmd)[n]) for n in INPUTS):
         wk = mean_wrench(vehicle, _with(cmd, **{name: getattr(cmd, name) + step}), body_pitch=pitch, beats=beats,
                          settle=settle, free=False)
         evals += 1

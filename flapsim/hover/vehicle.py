@@ -15,12 +15,18 @@ from ..aero import AeroConfig
 from ..coupling import Aerodynamics
 from ..coupling.servos import JointServos
 from ..paths import model_path
+from .drive import VoltageCommand, VoltageDrive
 from .wingbeat import ModulatedWingbeat, WingbeatCommand
 
 __all__ = ["Hummingbird", "VARIANTS", "Measurement", "SERVO_JOINTS", "servos_for", "place_wings", "drive",
            "flap_held", "release"]
 
-VARIANTS = {"actuated": "hummingbird/scene.xml", "passive": "hummingbird/scene_passive.xml"}
+#: "robot": the robot as built (motor-driven stroke at resonance, free pitch hinge; models/mjcf/hummingbird/
+#: robot.xml); "actuated" and "passive": the idealised vehicles whose stroke (and pitch) are servo-driven.
+VARIANTS = {"robot": "hummingbird/scene_robot.xml", "actuated": "hummingbird/scene.xml",
+            "passive": "hummingbird/scene_passive.xml"}
+#: The variants driven by servos on a wingbeat pattern (WingbeatCommand); the robot takes volts (VoltageCommand).
+SERVO_VARIANTS = ("actuated", "passive")
 SIDES = ("left", "right")
 TORSO = "torso"
 KEYFRAME = "hover"
@@ -114,8 +120,10 @@ class Hummingbird:
 
     Parameters
     ----------
-    variant : {"actuated", "passive"}
-        Pitch driven by a servo, or a passive torsional-spring hinge.
+    variant : {"robot", "actuated", "passive"}
+        The robot as built (its commands are :class:`~flapsim.hover.drive.VoltageCommand`), or one of the
+        idealised servo-driven vehicles (commands :class:`~flapsim.hover.wingbeat.WingbeatCommand`): pitch
+        driven by a servo, or a passive torsional-spring hinge.
     config : AeroConfig, optional
     wind : array (3,) or callable of time, optional
         World-frame wind, m/s.
@@ -132,7 +140,7 @@ class Hummingbird:
 
     AERODYNAMICS = ("flapsim", "mujoco-fluid", "none")
 
-    def __init__(self, variant: str = "actuated", *, config: AeroConfig | None = None, wind=None,
+    def __init__(self, variant: str = "robot", *, config: AeroConfig | None = None, wind=None,
                  aerodynamics: str = "flapsim", strips: int | None = None, backend: str = "auto"):
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
@@ -151,7 +159,8 @@ class Hummingbird:
         self.data = mujoco.MjData(self.model)
         m = self.model
         # before the aerodynamics add their stabiliser's armature (see JointServos)
-        self.servos = servos_for(m)
+        self.servos = servos_for(m) if variant in SERVO_VARIANTS else None
+        self.command_type = WingbeatCommand if self.servos is not None else VoltageCommand
         self.aerodynamics = aerodynamics
         if aerodynamics == "flapsim":
             self.aero = Aerodynamics(m, config=config, wind=wind, backend=backend)
@@ -171,15 +180,16 @@ class Hummingbird:
         self.weight = self.mass * float(np.linalg.norm(m.opt.gravity))
         self._sensor = {n: (int(m.sensor(n).adr[0]), int(m.sensor(n).dim[0]))
                         for n in ("gyro", "accelerometer", "position", "orientation")}
-        self.pattern: ModulatedWingbeat | None = None
+        self.pattern: ModulatedWingbeat | VoltageDrive | None = None
         # the driven joints' limits (a passive pitch hinge rests on its stops by design: not counted)
         kinds = ("stroke", "pitch") if variant == "actuated" else ("stroke",)
+        self._motors = np.array([m.actuator(f"motor_{side}").id for side in SIDES]) if self.servos is None else None
         limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in kinds]
         self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
 
     # -- state -------------------------------------------------------------------
-    def reset(self, command: WingbeatCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
+    def reset(self, command: WingbeatCommand | VoltageCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
               velocity=(0.0, 0.0, 0.0)) -> None:
         """Start at ``position`` (m) with roll, pitch, yaw ``rpy`` (rad) and ``velocity`` (m/s), wings on the pattern."""
         m, d = self.model, self.data
@@ -189,8 +199,14 @@ class Hummingbird:
         mujoco.mju_euler2Quat(q, np.asarray(rpy, dtype=float), "XYZ")
         d.qpos[3:7] = q
         d.qvel[:3] = velocity
-        self.pattern = ModulatedWingbeat(command, t0=0.0)
-        place_wings(m, d, self.servos, self.pattern(0.0))
+        if not isinstance(command, self.command_type):
+            raise TypeError(f"the {self.variant} vehicle takes a {self.command_type.__name__}, got "
+                            f"{type(command).__name__}")
+        if self.servos is not None:
+            self.pattern = ModulatedWingbeat(command, t0=0.0)
+            place_wings(m, d, self.servos, self.pattern(0.0))
+        else:  # the robot starts at rest, wings at mid-stroke and hanging: the motors start it flapping
+            self.pattern = VoltageDrive(command, t0=0.0)
         if self.aero is not None:
             self.aero.reset()
         mujoco.mj_forward(m, d)
@@ -203,10 +219,14 @@ class Hummingbird:
         """Flap ``beats`` wingbeats (at ``frequency`` Hz) with the body held; see :func:`flap_held`."""
         flap_held(self.step, self.data, int(round(beats / frequency / self.model.opt.timestep)), velocity)
 
-    def drive(self) -> dict:
-        """Set every servo's controls from the pattern at the current time; return the targets."""
+    def drive(self):
+        """Set the controls at the current time: every servo's from the pattern (returns the targets), or the
+        motors' voltages (returns them, V)."""
         targets = self.pattern(self.data.time)
-        drive(self.servos, self.data, targets)
+        if self.servos is None:
+            self.data.ctrl[self._motors] = targets
+        else:
+            drive(self.servos, self.data, targets)
         return targets
 
     def step(self) -> None:

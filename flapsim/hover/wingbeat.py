@@ -54,6 +54,15 @@ class WingbeatCommand:
     frequency: float = 34.0
     pitch_amplitude: float = 0.7
 
+    # what the trim, the linear models and the controllers ask of a command type (as of VoltageCommand)
+    LIMITS = LIMITS
+    UNITS = ("rad", "rad", "rad", "cycle", "Hz", "rad")
+    #: Central finite-difference steps of the linear model, in the units above.
+    FD_STEPS = (0.02, 0.04, 0.02, 0.02, 0.5, 0.02)
+    #: One-sided steps of the trim's control derivatives; the largest trim Newton step (rad).
+    TRIM_STEPS = {"amplitude": 0.02, "differential": 0.04, "bias": 0.02, "split_cycle": 0.02}
+    TRIM_MAX_STEP = 0.2
+
     def __post_init__(self) -> None:
         for name, (lo, hi) in LIMITS.items():
             v = getattr(self, name)

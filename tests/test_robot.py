@@ -1,0 +1,121 @@
+"""The Purdue hummingbird robot as built (models/mjcf/hummingbird/robot.xml), against its own files.
+
+Numbers from purdue-biorobotics/flappy: flappy/urdf/fwmav/flapper_sc_nominal.urdf (masses, inertias, frames),
+flappy/envs/config/mav_config_list.json entry 0 (stroke-plane offset, shoulder width, spring, stops, motor),
+flappy/envs/fwmav/fwmav.py (the motor law), flappy/envs/controllers/arc_xy_arc_z.py (the thrust fit).
+"""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from flapsim.aero import AeroConfig
+from flapsim.hover import sim
+from flapsim.hover.drive import SUPPLY_V, VoltageCommand, VoltageDrive, waveform
+from flapsim.hover.vehicle import Hummingbird
+from flapsim.paths import model_path
+
+ROBOT = str(model_path("hummingbird/robot.xml"))
+# the motor, config entry 0
+K_T, N, ETA, R_OHM, J_M, B_M, F_C = 1.75e-3, 10, 0.85, 12.4, 7.03e-10, 9.74e-9, 2e-5
+
+
+@pytest.fixture(scope="module")
+def model():
+    return mujoco.MjModel.from_xml_path(ROBOT)
+
+
+def test_masses_frames_and_the_leading_edge_hardware_on_the_stroke_joint(model):
+    m = model
+    assert m.body_subtreemass[m.body("torso").id] == pytest.approx(12.4481e-3, rel=1e-6)  # URDF total
+    assert m.body_mass[m.body("torso").id] == pytest.approx(10.9067e-3)
+    for side, s in (("left", 1), ("right", -1)):
+        le, wing = m.body(f"stroke_{side}"), m.body(f"wing_{side}")
+        assert m.body_mass[le.id] == pytest.approx(0.7081e-3) and m.body_mass[wing.id] == pytest.approx(0.0626e-3)
+        # the 0.7081 g hardware moves with the stroke joint only: the pitch joint's body is the membrane
+        assert m.jnt_bodyid[m.joint(f"stroke_{side}").id] == le.id
+        assert m.jnt_bodyid[m.joint(f"pitch_{side}").id] == wing.id
+        np.testing.assert_allclose(m.body_pos[le.id], [0.0, s * 13.95e-3, 23.7357e-3])  # shoulder, stroke plane
+        assert m.jnt_stiffness[m.joint(f"stroke_{side}").id] == pytest.approx(0.0133)
+        np.testing.assert_allclose(m.jnt_range[m.joint(f"stroke_{side}").id], [-1.63, 1.63])
+        np.testing.assert_allclose(m.jnt_range[m.joint(f"pitch_{side}").id], [math.pi / 2 - 0.7854, math.pi / 2 + 0.7854],
+                                   atol=1e-4)
+        assert m.jnt_stiffness[m.joint(f"pitch_{side}").id] == 0.0  # a free hinge
+
+
+def test_the_actuator_is_the_dc_motor_law_through_its_gear(model):
+    """torque = N eta (K_t i - J_m N qddot - b_m N qdot - f_c sign qdot), i = (V - K_t N qdot) / R
+    (Flappy's Actuator): the voltage and back-EMF terms in the actuator, the rest in the joint."""
+    m = model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    act = m.actuator("motor_left").id
+    dof = int(m.jnt_dofadr[m.joint("stroke_left").id])
+    for _ in range(5):
+        V, qd = rng.uniform(-18, 18), rng.uniform(-300, 300)
+        d.ctrl[act], d.qvel[dof] = V, qd
+        mujoco.mj_forward(m, d)
+        expect = N * ETA * K_T * (V - K_T * N * qd) / R_OHM
+        assert d.actuator_force[act] == pytest.approx(expect, rel=1e-4)
+    assert m.dof_armature[dof] == pytest.approx(J_M * N * N * ETA, rel=1e-4)
+    assert m.dof_frictionloss[dof] == pytest.approx(F_C * N * ETA + 1e-9, rel=1e-4)
+    assert m.dof_damping[dof] == pytest.approx(B_M * N * N * ETA + 8e-9, rel=1e-3)
+    np.testing.assert_allclose(m.actuator_ctrlrange[act], [-SUPPLY_V, SUPPLY_V])
+
+
+def test_the_stroke_spring_resonates_near_the_drive_frequency(model):
+    """sqrt(k / I) with I the stroke degree of freedom's inertia (hardware, membrane, reflected rotor), in vacuum:
+    the robot is driven at its 34 Hz resonance (the air's added mass lowers it further)."""
+    m = model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    dof = int(m.jnt_dofadr[m.joint("stroke_left").id])
+    f = math.sqrt(0.0133 / (M[dof, dof])) / (2 * math.pi)
+    assert 33.0 < f < 40.0, f
+
+
+def test_the_voltage_waveform_is_flappys():
+    c = VoltageCommand(amplitude=10.0, differential=1.0, bias=0.5, split_cycle=0.1)
+    T = 1 / 34.0
+    left, right = waveform(c, 0.0)
+    assert (left, right) == pytest.approx((11.5, 9.5))  # the peak at the cycle's start, on the bias
+    # the left half-cycle lasts (1/2 - split) T, the right (1/2 + split) T: the troughs move accordingly
+    assert waveform(c, 0.4 * T)[0] == pytest.approx(-11.0 + 0.5)
+    assert waveform(c, 0.6 * T)[1] == pytest.approx(-9.0 + 0.5)
+    assert waveform(VoltageCommand(amplitude=18.0, bias=3.5), 0.0)[0] == SUPPLY_V  # clipped to the supply
+    drive = VoltageDrive(c)
+    drive(2.5 * T)
+    assert drive.phase == pytest.approx(2.5)
+
+
+@pytest.fixture(scope="module")
+def trimmed():
+    return sim.trim_for("robot", AeroConfig())
+
+
+def test_hover_trim_against_the_robots_published_figures(trimmed):
+    """Hover voltage within 25 % of Flappy's thrust fit F_z = 0.0165 (V - 2.5115) N for the robot's weight, and the
+    stroke amplitude at hover within 10 deg of the robot's about +-60 deg (Tu et al. 2019 / Fei et al. 2019)."""
+    hb = Hummingbird("robot")
+    fit_v = hb.weight / 0.0165 + 2.5115
+    assert trimmed.command.amplitude == pytest.approx(fit_v, rel=0.25), (trimmed.command, fit_v)
+    hb.reset(trimmed.command, rpy=(0.0, trimmed.body_pitch, 0.0))
+    hb.hold(8, 34.0)
+    th, beta = [], []
+    adr = int(hb.model.joint("stroke_left").qposadr[0]), int(hb.model.joint("pitch_left").qposadr[0])
+    q = hb.data.qpos[:7].copy()
+    for _ in range(int(round(2 / 34.0 / hb.model.opt.timestep))):
+        hb.step()
+        hb.data.qpos[:7], hb.data.qvel[:6] = q, 0.0
+        th.append(hb.data.qpos[adr[0]])
+        beta.append(hb.data.qpos[adr[1]])
+    amplitude_deg = math.degrees(0.5 * np.ptp(th))
+    assert abs(amplitude_deg - 60.0) < 10.0, amplitude_deg
+    # the free pitch hinge rests on its stops through the strokes, and the stiff stops hold it there
+    swing = np.abs(np.array(beta) - math.pi / 2)
+    assert 0.75 < swing.max() < 0.7854 + 0.06, swing.max()
