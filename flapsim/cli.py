@@ -274,10 +274,12 @@ def cmd_hover(args) -> int:
     if args.seconds is not None and not (0 < args.seconds <= 600):
         print("flapsim hover: --seconds must lie in (0, 600]", file=sys.stderr)
         return 2
-    if args.controller is not None:
-        import dataclasses
+    import dataclasses
 
+    if args.controller is not None:
         sc = dataclasses.replace(sc, controller_kind=args.controller)
+    if args.variant is not None:
+        sc = dataclasses.replace(sc, variant=args.variant)
     if sc.controller_kind == "lqr" and sc.variant == "robot":
         print(f"flapsim hover: LQR does not fly the robot yet; use --controller cascaded, or a scenario of an "
               f"idealised variant (variant = \"actuated\" or \"passive\")", file=sys.stderr)
@@ -394,6 +396,9 @@ def main(argv=None) -> int:
     h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
     h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
+    h.add_argument("--variant", choices=["robot", "actuated", "passive"], default=None,
+                   help="the vehicle (default: the scenario's variant, the robot unless it says otherwise); actuated "
+                        "and passive are the idealised servo-driven vehicles")
     h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
                    help="the controller (default: the scenario's controller_kind, cascaded unless it says lqr)")
     h.set_defaults(func=cmd_hover)
