@@ -11,6 +11,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     open_loop_after_s = 0.0       # with open_loop: fly under the controller this long, then freeze its command
     rrd_every = 10                # with --rrd: log every N-th step
     hold_beats = 6                # wingbeats flapped with the body held before t = 0 (the wake fills)
+    randomize_vehicle = false     # the robot only: draw this vehicle from the build-to-build spread, by seed
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -42,6 +43,10 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     delay_steps = 1               # control periods of lag modelled in the design
 
     [sensors]
+    kind = "auto"                 # "robot": Flappy's (mocap 200 Hz, 30 ms late; IMU 1 kHz, gyro bias, with a
+                                  # delay-compensating attitude estimator); "ideal"; "auto" (default): ideal for
+                                  # now (the controllers do not yet hold the robot behind its own sensors);
+                                  # the four below add to "ideal" only
     position_noise_m = 0.0
     attitude_noise_rad = 0.0
     gyro_noise_rad_s = 0.0
@@ -149,6 +154,8 @@ class Scenario:
     gains: dict = dataclasses.field(default_factory=dict)
     controller_kind: str = "cascaded"
     lqr: dict = dataclasses.field(default_factory=dict)
+    sensors: str = "auto"
+    randomize_vehicle: bool = False
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     gyro_noise_rad_s: float = 0.0
@@ -186,7 +193,8 @@ class Scenario:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
 
 
-_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_loop_after_s", "rrd_every", "hold_beats", "start", "setpoint",
+_TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_loop_after_s", "rrd_every", "hold_beats",
+        "randomize_vehicle", "start", "setpoint",
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
 CONTROLLER_KINDS = ("cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
@@ -211,6 +219,12 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
         kw["seconds"] = _num(f"{source}: seconds", data["seconds"], 0.01, 600.0)
     if "seed" in data:
         kw["seed"] = _int(f"{source}: seed", data["seed"], 0, 2**32 - 1)
+    if "randomize_vehicle" in data:
+        if not isinstance(data["randomize_vehicle"], bool):
+            raise ScenarioError(f"{source}: randomize_vehicle must be true or false, got {data['randomize_vehicle']!r}")
+        if data["randomize_vehicle"] and kw.get("variant", "robot") != "robot":
+            raise ScenarioError(f"{source}: randomize_vehicle draws robots; variant {kw['variant']!r} has no spread")
+        kw["randomize_vehicle"] = data["randomize_vehicle"]
     if "open_loop" in data:
         if not isinstance(data["open_loop"], bool):
             raise ScenarioError(f"{source}: open_loop must be true or false")
@@ -249,7 +263,11 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
                                                                                             *_LQR_RANGES[k]))
                  for k, v in lq.items()}
     se = data.get("sensors", {})
-    _keys(f"{source}: [sensors]", se, {"position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s", "delay_s"})
+    _keys(f"{source}: [sensors]", se, {"kind", "position_noise_m", "attitude_noise_rad", "gyro_noise_rad_s", "delay_s"})
+    if "kind" in se:
+        if se["kind"] not in ("auto", "robot", "ideal"):
+            raise ScenarioError(f"{source}: sensors.kind must be 'auto', 'robot' or 'ideal', got {se['kind']!r}")
+        kw["sensors"] = se["kind"]
     for k, hi in (("position_noise_m", 1.0), ("attitude_noise_rad", 1.0), ("gyro_noise_rad_s", 100.0), ("delay_s", 1.0)):
         if k in se:
             kw[k] = _num(f"{source}: sensors.{k}", se[k], 0.0, hi)

@@ -84,6 +84,8 @@ def _case_scenario(case: Case):
     rng = np.random.default_rng(case.seed)
     changes = {"seed": case.seed, "position_noise_m": max(sc.position_noise_m, 0.001),
                "gyro_noise_rad_s": max(sc.gyro_noise_rad_s, 0.02)}
+    if sc.variant == "robot":  # each case flies its own robot, drawn from the build-to-build spread by the seed
+        changes["randomize_vehicle"] = True
     if case.seed:
         tilt = float(np.linalg.norm(sc.start_rpy_deg[:2]))
         if tilt > 0:  # the same tilt magnitude (+-25 %) about a random horizontal axis

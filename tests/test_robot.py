@@ -119,3 +119,30 @@ def test_hover_trim_against_the_robots_published_figures(trimmed):
     # the free pitch hinge rests on its stops through the strokes, and the stiff stops hold it there
     swing = np.abs(np.array(beta) - math.pi / 2)
     assert 0.75 < swing.max() < 0.7854 + 0.06, swing.max()
+
+
+def test_randomised_robots_have_flappys_spread_and_each_seed_its_own():
+    from flapsim.hover.vehicle import randomize_robot
+
+    springs, mids, res, masses = [], [], [], []
+    for seed in range(400):
+        m = mujoco.MjModel.from_xml_path(ROBOT)
+        d = randomize_robot(m, seed)
+        springs.append(d["left"]["spring_factor"])
+        mids.append(d["left"]["mid_stroke_rad"])
+        res.append(d["left"]["resistance_factor"])
+        masses.append(d["mass_factors"]["torso"])
+    assert np.std(springs) == pytest.approx(0.07, rel=0.15) and np.mean(springs) == pytest.approx(1.0, abs=0.01)
+    assert np.std(mids) == pytest.approx(0.05, rel=0.15)
+    assert min(res) >= 1.0 and np.mean(res) == pytest.approx(1 + 0.1 * math.sqrt(2 / math.pi), abs=0.01)  # 1 + |N|
+    assert np.std(masses) == pytest.approx(0.1, rel=0.15)
+    a, b = Hummingbird("robot", randomize=7), Hummingbird("robot", randomize=7)
+    assert a.drawn == b.drawn and a.mass == b.mass
+    c = Hummingbird("robot", randomize=8)
+    assert c.mass != a.mass
+    assert c.mass == pytest.approx(float(np.sum(c.model.body_mass)), rel=1e-12)  # the subtree mass follows
+    act = c.model.actuator("motor_left").id
+    r = c.drawn["left"]["resistance_factor"]
+    assert c.model.actuator_gainprm[act, 0] == pytest.approx(N * ETA * K_T / (R_OHM * r), rel=1e-4)
+    with pytest.raises(ValueError, match="draws robots"):
+        Hummingbird("actuated", randomize=1)

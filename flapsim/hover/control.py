@@ -22,6 +22,7 @@ import collections
 import dataclasses
 import math
 
+import mujoco
 import numpy as np
 
 from .trim import Trim
@@ -73,24 +74,70 @@ class Sensors:
         Averaging window, s.
     seed : int
         Random seed (the same seed gives the same run, bit for bit).
+    mocap_rate_hz, imu_rate_hz : float or None
+        Sample rates of the motion capture (position, orientation) and of the gyro, Hz; between samples the
+        last one is held.  None: every simulation step, with the noise added to the reading instead.
+    mocap_delay : float
+        Age of the motion-capture samples when they arrive, s.
+    gyro_bias : array (3,)
+        Constant gyro bias, rad/s, added to every sample.
+
+    :meth:`robot` gives the Purdue robot's sensors, :meth:`ideal` none of the imperfections.
     """
 
-    def __init__(self, *, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0, delay=0.0, window=1 / 34.0, seed=0):
+    def __init__(self, *, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0, delay=0.0, window=1 / 34.0, seed=0,
+                 mocap_rate_hz=None, imu_rate_hz=None, mocap_delay=0.0, gyro_bias=(0.0, 0.0, 0.0)):
         for name, v in (("position_noise", position_noise), ("attitude_noise", attitude_noise),
-                        ("gyro_noise", gyro_noise), ("delay", delay), ("window", window)):
+                        ("gyro_noise", gyro_noise), ("delay", delay), ("window", window),
+                        ("mocap_delay", mocap_delay)):
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"sensors {name} must be >= 0, got {v!r}")
+        for name, v in (("mocap_rate_hz", mocap_rate_hz), ("imu_rate_hz", imu_rate_hz)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"sensors {name} must be a positive rate (Hz) or None, got {v!r}")
         self.position_noise, self.attitude_noise, self.gyro_noise, self.delay = (
             position_noise, attitude_noise, gyro_noise, delay)
         self.window = window
+        self.mocap_rate_hz, self.imu_rate_hz, self.mocap_delay = mocap_rate_hz, imu_rate_hz, float(mocap_delay)
+        self.gyro_bias = np.asarray(gyro_bias, dtype=float)
+        if self.gyro_bias.shape != (3,) or not np.all(np.isfinite(self.gyro_bias)):
+            raise ValueError(f"sensors gyro_bias must be three finite rates, rad/s, got {gyro_bias!r}")
         self.rng = np.random.default_rng(seed)
         self._win = collections.deque()
         self._sum = np.zeros(10)  # position 3, quaternion 4, gyro 3
         self._queue = collections.deque()
         self._last_pos = None
+        self._mocap_line = collections.deque()  # (time, position, quaternion) samples in flight (the delay)
+        self._mocap = None  # the latest arrived mocap sample (position, quaternion)
+        self._next_mocap = 0.0
+        self._gyro = None
+        self._next_imu = 0.0
+        self._q_est = None  # the attitude estimator's quaternion (gyro-propagated, mocap-corrected)
+        self._q_hist = collections.deque()  # (time, estimate) over the mocap delay
+        self._t_prev = None
+
+    #: The Purdue robot's sensors as Flappy simulates them (purdue-biorobotics/flappy,
+    #: flappy/envs/fwmav/sensor.py, sim_config.json): motion capture at 200 Hz, 30 ms late, noise 1e-4 m and
+    #: 0.005 rad; IMU at 1 kHz, gyro noise 3 deg/s and a bias drawn per run from N(0, (0.02, 0.03, 0.015) rad/s).
+    ROBOT = {"mocap_rate_hz": 200.0, "mocap_delay": 0.030, "position_noise": 1e-4, "attitude_noise": 0.005,
+             "imu_rate_hz": 1000.0, "gyro_noise": math.radians(3.0)}
+    ROBOT_GYRO_BIAS_SD = (0.02, 0.03, 0.015)
+
+    @classmethod
+    def robot(cls, seed: int = 0, **overrides) -> "Sensors":
+        """The robot's sensors (see :data:`ROBOT`), the gyro bias drawn from ``seed``."""
+        bias = np.random.default_rng([int(seed), 1]).normal(0.0, cls.ROBOT_GYRO_BIAS_SD)
+        return cls(**{**cls.ROBOT, "gyro_bias": bias, "seed": seed, **overrides})
+
+    @classmethod
+    def ideal(cls, seed: int = 0, **overrides) -> "Sensors":
+        """Noise-free, undelayed sensors sampled every step (the window's average only)."""
+        return cls(seed=seed, **overrides)
 
     def sample(self, m: Measurement) -> None:
         """Take one measurement (every simulation step)."""
+        if self.mocap_rate_hz is not None or self.imu_rate_hz is not None:
+            m = self._sampled(m)
         q = m.quaternion
         if self._win and float(q @ self._win[-1][1][3:7]) < 0.0:
             q = -q  # keep the quaternions of the window in one hemisphere, so that their mean is meaningful
@@ -99,6 +146,70 @@ class Sensors:
         self._sum += v
         while self._win and self._win[0][0] < m.t - self.window + 1e-12:
             self._sum -= self._win.popleft()[1]
+
+    #: Gain of the attitude estimator's correction towards each (late) motion-capture sample: with 200 Hz
+    #: samples a time constant of about 0.1 s.
+    ESTIMATOR_GAIN = 0.05
+
+    def _sampled(self, m: Measurement) -> Measurement:
+        """What the sensors report at time m.t: held samples at their rates, noise and bias at sampling; with a
+        late motion capture, the attitude of an estimator that propagates the gyro and corrects towards each
+        motion-capture sample as it arrives (as the robot's does: Flappy's sensor fusion)."""
+        rng, t = self.rng, m.t
+        pos, quat, gyro = m.position, m.quaternion, m.gyro
+        arrived = []
+        if self.mocap_rate_hz is not None:
+            if t >= self._next_mocap - 1e-12:
+                p = pos + (rng.normal(0.0, self.position_noise, 3) if self.position_noise else 0.0)
+                qn = quat
+                if self.attitude_noise:
+                    dq = np.zeros(4)
+                    mujoco.mju_axisAngle2Quat(dq, *(_axis_angle(rng.normal(0.0, self.attitude_noise, 3))))
+                    qn = np.zeros(4)
+                    mujoco.mju_mulQuat(qn, quat, dq)
+                self._mocap_line.append((t, p, qn))
+                self._next_mocap = max(self._next_mocap + 1.0 / self.mocap_rate_hz, t)
+            while self._mocap_line and self._mocap_line[0][0] <= t - self.mocap_delay + 1e-12:
+                ts, p, qn = self._mocap_line.popleft()
+                self._mocap = (p, qn)
+                arrived.append((ts, qn))
+            pos, quat = self._mocap if self._mocap is not None else (pos, quat)
+        if self.imu_rate_hz is not None:
+            if t >= self._next_imu - 1e-12 or self._gyro is None:
+                self._gyro = gyro + self.gyro_bias + (rng.normal(0.0, self.gyro_noise, 3) if self.gyro_noise else 0.0)
+                self._next_imu = max(self._next_imu + 1.0 / self.imu_rate_hz, t)
+            gyro = self._gyro
+        if self.mocap_delay > 0 and self.mocap_rate_hz is not None:
+            quat = self._estimate(t, gyro, arrived, m.quaternion)
+        return Measurement(t, pos, quat, gyro, m.accelerometer)
+
+    def _estimate(self, t, gyro, arrived, q_start):
+        if self._q_est is None:  # started from the true attitude
+            self._q_est = np.array(q_start, dtype=float)
+        else:
+            dq = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(gyro * (t - self._t_prev)))
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, self._q_est, dq)
+            self._q_est = q / np.linalg.norm(q)
+        self._t_prev = t
+        self._q_hist.append((t, self._q_est.copy()))
+        while self._q_hist and self._q_hist[0][0] < t - self.mocap_delay - 0.02:
+            self._q_hist.popleft()
+        for ts, qm in arrived:
+            then = min(self._q_hist, key=lambda h: abs(h[0] - ts))[1]
+            err = np.zeros(3)
+            inv = np.zeros(4)
+            mujoco.mju_negQuat(inv, then)
+            qe = np.zeros(4)
+            mujoco.mju_mulQuat(qe, inv, qm)
+            mujoco.mju_quat2Vel(err, qe, 1.0)  # body-frame rotation from the estimate then to the sample
+            dq = np.zeros(4)
+            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self.ESTIMATOR_GAIN * err))
+            q = np.zeros(4)
+            mujoco.mju_mulQuat(q, self._q_est, dq)
+            self._q_est = q / np.linalg.norm(q)
+        return self._q_est.copy()
 
     def read(self, t: float) -> Reading | None:
         """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet.
@@ -111,11 +222,12 @@ class Sensors:
             pos, gyro = mean[:3].copy(), mean[7:].copy()
             R = _quat_to_matrix(mean[3:7])  # the normalised mean quaternion: the window's mean attitude
             rng = self.rng
-            if self.position_noise:
+            sampled = self.mocap_rate_hz is not None or self.imu_rate_hz is not None  # noise added at sampling
+            if self.position_noise and not sampled:
                 pos += rng.normal(0.0, self.position_noise, 3)
-            if self.gyro_noise:
+            if self.gyro_noise and not sampled:
                 gyro += rng.normal(0.0, self.gyro_noise, 3)
-            if self.attitude_noise:
+            if self.attitude_noise and not sampled:
                 R = R @ _rotvec_to_matrix(rng.normal(0.0, self.attitude_noise, 3))
             self._queue.append((t, pos, R, gyro))
         ready = None
@@ -130,7 +242,15 @@ class Sensors:
             dt = tm - self._last_pos[0]
             vel = (pos - self._last_pos[1]) / dt if dt > 0 else np.zeros(3)
         self._last_pos = (tm, pos)
+        if self.mocap_delay > 0:
+            pos = pos + vel * self.mocap_delay  # the late position carried forward by its velocity
         return Reading(tm, pos, vel, R, gyro)
+
+
+def _axis_angle(v):
+    """(axis, angle) of a rotation vector (any axis for a zero rotation)."""
+    a = float(np.linalg.norm(v))
+    return (v / a if a > 0 else np.array([1.0, 0.0, 0.0])), a
 
 
 def _quat_to_matrix(q):
@@ -209,9 +329,11 @@ class HoverGains:
         """The default gains of a vehicle variant, with ``overrides``.
 
         The robot (motor-driven, passive pitch) gets a slower attitude loop (2.5 Hz: at 4 Hz its pitch loop,
-        acting through the bias voltage, saturated at +-3.5 V in a limit cycle) with more position integral
-        (0.4 Hz: its held-body trim leaves a pitch-moment offset in free flight) and the 0.8 Hz position loop."""
-        base = {"robot": {"attitude_hz": 2.5, "position_integral_hz": 0.4, "position_hz": 0.8}}.get(variant, {})
+        acting through the bias voltage, saturated at +-3.5 V in a limit cycle), more position integral
+        (0.4 Hz: its held-body trim leaves a pitch-moment offset in free flight) and the 0.8 Hz position loop.
+        Tuned with ideal sensors: behind the robot's own (``Sensors.robot``: 30 ms late motion capture) these
+        gains hover (0.5 cm RMS over 4 s at 136 Hz) but rock by up to 20 deg after a tilt or a push."""
+        base = {"robot": {"attitude_hz": 2.5, "position_hz": 0.8, "position_integral_hz": 0.4}}.get(variant, {})
         return cls(**{**base, **overrides})
 
     def __post_init__(self) -> None:

@@ -21,11 +21,12 @@ _TRIMS: dict = {}
 _LINEAR: dict = {}
 
 
-def trim_for(variant: str, config: AeroConfig, progress=None):
-    """The hover trim of ``variant`` with ``config`` (solved once per process)."""
-    key = (variant, config)
+def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
+    """The hover trim of ``variant`` with ``config`` (solved once per process), of the robot drawn from seed
+    ``randomize`` if given (see :func:`flapsim.hover.vehicle.randomize_robot`)."""
+    key = (variant, config, randomize)
     if key not in _TRIMS:
-        _TRIMS[key] = trim_mod.solve(Hummingbird(variant, config=config), progress=progress)
+        _TRIMS[key] = trim_mod.solve(Hummingbird(variant, config=config, randomize=randomize), progress=progress)
     return _TRIMS[key]
 
 
@@ -106,14 +107,20 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     sim_s = float(seconds if seconds is not None else sc.seconds)
     cfg = sc.aero_config()
     say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None
-    tr = trim_for(sc.variant, cfg, progress=say)
+    drawn = sc.seed if sc.randomize_vehicle else None
+    tr = trim_for(sc.variant, cfg, progress=say, randomize=drawn)
     wind = sc.wind_function()
-    hb = Hummingbird(sc.variant, config=cfg, wind=wind)
+    hb = Hummingbird(sc.variant, config=cfg, wind=wind, randomize=drawn)
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
         controller = make_controller(sc, hb.mass, progress=say)
-    sensors = Sensors(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
-                      gyro_noise=sc.gyro_noise_rad_s, delay=sc.delay_s, seed=sc.seed)
+    # "auto" is ideal for now: the cascaded controller does not yet hold the robot behind its own sensors
+    kind = "ideal" if sc.sensors == "auto" else sc.sensors
+    if kind == "robot":
+        sensors = Sensors.robot(seed=sc.seed)
+    else:
+        sensors = Sensors.ideal(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
+                                gyro_noise=sc.gyro_noise_rad_s, delay=sc.delay_s, seed=sc.seed)
     start_cmd = tr.command
     rpy = [math.radians(v) for v in sc.start_rpy_deg]
     rpy[1] += tr.body_pitch  # start_rpy_deg is relative to the trim attitude

@@ -19,7 +19,7 @@ from .drive import VoltageCommand, VoltageDrive
 from .wingbeat import ModulatedWingbeat, WingbeatCommand
 
 __all__ = ["Hummingbird", "VARIANTS", "Measurement", "SERVO_JOINTS", "servos_for", "place_wings", "drive",
-           "flap_held", "release"]
+           "flap_held", "release", "randomize_robot"]
 
 #: "robot": the robot as built (motor-driven stroke at resonance, free pitch hinge; models/mjcf/hummingbird/
 #: robot.xml); "actuated" and "passive": the idealised vehicles whose stroke (and pitch) are servo-driven.
@@ -115,6 +115,43 @@ def release(model: mujoco.MjModel, data: mujoco.MjData, velocity=(0.0, 0.0, 0.0)
     mujoco.mj_forward(model, data)
 
 
+def randomize_robot(model: mujoco.MjModel, seed: int) -> dict:
+    """Draw one robot from the build-to-build spread and apply it to ``model`` (compiled, not yet bound).
+
+    As Flappy's ``FWMAV.randomize`` (purdue-biorobotics/flappy, flappy/envs/fwmav/fwmav.py): each stroke
+    spring x N(1, 0.07); each pitch stop x N(1, 0.07) about the vertical, drawn independently; each
+    mid-stroke N(0, 0.05) rad; each body's mass and inertia x N(1, 0.1); each motor's resistance
+    x (1 + |N(0, 0.1)|), which scales the actuator's gain and back-EMF bias by 1/R.  Returns what was drawn.
+    """
+    rng = np.random.default_rng([int(seed), 12])
+    drawn = {}
+    for side in SIDES:
+        js = model.joint(f"stroke_{side}")
+        k = float(rng.normal(1.0, 0.07))
+        model.jnt_stiffness[js.id] *= k
+        mid = float(rng.normal(0.0, 0.05))
+        model.qpos_spring[int(js.qposadr[0])] = mid
+        jp = model.joint(f"pitch_{side}")
+        lo, hi = model.jnt_range[jp.id]
+        c = np.pi / 2
+        f_lo, f_hi = float(rng.normal(1.0, 0.07)), float(rng.normal(1.0, 0.07))
+        model.jnt_range[jp.id] = (c - (c - lo) * f_lo, c + (hi - c) * f_hi)
+        a = model.actuator(f"motor_{side}").id
+        r = 1.0 + abs(float(rng.normal(0.0, 0.1)))
+        model.actuator_gainprm[a, 0] /= r
+        model.actuator_biasprm[a, 2] /= r
+        drawn[side] = {"spring_factor": k, "mid_stroke_rad": mid, "pitch_stop_factors": (f_lo, f_hi),
+                       "resistance_factor": r}
+    masses = {}
+    for b in range(1, model.nbody):
+        f = float(rng.normal(1.0, 0.1))
+        model.body_mass[b] *= f
+        model.body_inertia[b] *= f
+        masses[model.body(b).name] = f
+    drawn["mass_factors"] = masses
+    return drawn
+
+
 class Hummingbird:
     """The Purdue hummingbird robot with flapsim's aerodynamics.
 
@@ -136,12 +173,16 @@ class Hummingbird:
         Strips per wing instead of the model file's 16.
     backend : {"auto", "compiled", "reference"}
         See :class:`flapsim.coupling.Aerodynamics`.
+    randomize : int or None
+        The robot only: a seed that draws this vehicle from the robot's build-to-build spread
+        (:func:`randomize_robot`; ``drawn`` holds what was drawn); None (default): the nominal robot.
     """
 
     AERODYNAMICS = ("flapsim", "mujoco-fluid", "none")
 
     def __init__(self, variant: str = "robot", *, config: AeroConfig | None = None, wind=None,
-                 aerodynamics: str = "flapsim", strips: int | None = None, backend: str = "auto"):
+                 aerodynamics: str = "flapsim", strips: int | None = None, backend: str = "auto",
+                 randomize: int | None = None):
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
         if aerodynamics not in self.AERODYNAMICS:
@@ -156,6 +197,12 @@ class Hummingbird:
                 if t.name.startswith("flapsim.wing.") and "strips=" in t.data:
                     t.data = re.sub(r"strips=\d+", f"strips={strips}", t.data)
         self.model = spec.compile()
+        self.drawn = None
+        if randomize is not None:
+            if variant != "robot":
+                raise ValueError(f"randomize draws robots: the {variant} variant has no build-to-build spread")
+            self.drawn = randomize_robot(self.model, randomize)
+            mujoco.mj_setConst(self.model, mujoco.MjData(self.model))  # the subtree masses of the new masses
         self.data = mujoco.MjData(self.model)
         m = self.model
         # before the aerodynamics add their stabiliser's armature (see JointServos)

@@ -1,0 +1,74 @@
+"""The robot's sensors (Flappy's: motion capture 200 Hz, 30 ms late, IMU 1 kHz with gyro noise and bias)."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from flapsim.hover.control import Sensors
+from flapsim.hover.vehicle import Measurement
+
+H = 1e-4  # the simulation step
+
+
+def _stream(sensors, seconds, pos=lambda t: np.zeros(3), omega=np.zeros(3)):
+    """Feed ``sensors`` a body at ``pos(t)`` rotating at constant body rate ``omega``; yield (t, true quat, sampled)."""
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    for i in range(int(round(seconds / H))):
+        t = i * H
+        m = Measurement(t, pos(t), q.copy(), omega.copy(), np.zeros(3))
+        yield t, q.copy(), sensors._sampled(m)
+        mujoco.mju_quatIntegrate(q, omega, H)
+
+
+def test_motion_capture_is_sampled_at_200_hz_and_arrives_30_ms_late():
+    s = Sensors.robot(seed=0, position_noise=0.0, attitude_noise=0.0)
+    for t, _, m in _stream(s, 0.2, pos=lambda t: np.array([t, 0.0, 0.0])):
+        if t >= 0.035:
+            sample_t = math.floor((t - 0.030 + 1e-9) / 0.005) * 0.005  # the newest 5 ms sample that has arrived
+            assert m.position[0] == pytest.approx(sample_t, abs=1.5 * H), t
+
+
+def test_gyro_bias_is_drawn_per_run_with_flappys_spread():
+    b = np.array([Sensors.robot(seed=k).gyro_bias for k in range(3000)])
+    np.testing.assert_allclose(b.std(axis=0), Sensors.ROBOT_GYRO_BIAS_SD, rtol=0.08)
+    np.testing.assert_allclose(b.mean(axis=0), 0.0, atol=0.003)
+    np.testing.assert_array_equal(Sensors.robot(seed=5).gyro_bias, Sensors.robot(seed=5).gyro_bias)
+
+
+def test_gyro_noise_is_three_degrees_per_second_held_at_1_khz():
+    s = Sensors.robot(seed=1)
+    g = np.array([m.gyro for _, _, m in _stream(s, 1.0)])
+    assert np.all(g[1:10] == g[0])  # held between the 1 ms samples
+    samples = g[::10] - s.gyro_bias
+    np.testing.assert_allclose(samples.std(axis=0), math.radians(3.0), rtol=0.1)
+
+
+def test_the_estimator_takes_the_motion_captures_delay_out_of_the_attitude():
+    """A body turning at 2 rad/s: the late motion capture alone lags by 2 rad/s x 30 ms = 60 mrad; the estimate
+    (gyro propagated, corrected towards each late sample) stays within a few mrad of the truth."""
+    omega = np.array([0.0, 0.0, 2.0])
+    s = Sensors.robot(seed=2, position_noise=0.0, attitude_noise=0.0, gyro_noise=0.0, gyro_bias=np.zeros(3))
+    worst = 0.0
+    for t, q_true, m in _stream(s, 0.5, omega=omega):
+        if t > 0.1:
+            d = np.zeros(3)
+            qi = np.zeros(4)
+            mujoco.mju_negQuat(qi, q_true)
+            qe = np.zeros(4)
+            mujoco.mju_mulQuat(qe, qi, m.quaternion)
+            mujoco.mju_quat2Vel(d, qe, 1.0)
+            worst = max(worst, float(np.linalg.norm(d)))
+    assert worst < 0.005, worst
+
+
+def test_ideal_sensors_report_the_window_mean_without_noise():
+    s = Sensors.ideal()
+    for i in range(400):
+        t = i * H
+        s.sample(Measurement(t, np.array([t, 0.0, 0.0]), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3)))
+    r = s.read(399 * H)
+    # the mean of t over the last wingbeat's steps
+    n = len(s._win)
+    assert r.position[0] == pytest.approx(np.mean([(399 - k) * H for k in range(n)]), rel=1e-9)
