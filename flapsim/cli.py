@@ -421,7 +421,9 @@ def main(argv=None) -> int:
     t.add_argument("--workers", type=int, default=2, help="local processes (or CPUs of a local Ray instance)")
     t.add_argument("--ray", default=None, metavar="ADDRESS",
                    help="run the rollouts on a Ray cluster at ADDRESS ('local': start one on loopback)")
-    t.add_argument("--out", default="out/tuned.toml", help="write the best gains as a scenario file here")
+    t.add_argument("--out", default=None,
+                   help="write the best gains as a scenario file here (checked before the search; default: not saved)")
+    t.add_argument("--force", action="store_true", help="replace an existing --out file")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=cmd_tune)
     b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side")

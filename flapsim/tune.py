@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -256,12 +257,16 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
 
 # ---- scenario output ---------------------------------------------------------------------------------------
 def _toml_value(v) -> str:
+    import json
+
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError(f"cannot write the non-finite number {v!r} to a scenario file")
         return repr(float(v)) if isinstance(v, float) else str(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return json.dumps(v, ensure_ascii=False)  # a TOML basic string: JSON's escapes are TOML's too
     if isinstance(v, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml_value(x.item() if hasattr(x, "item") else x) for x in v) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
@@ -297,7 +302,15 @@ def write_scenario(path, base: str, result: dict) -> Path:
             lines += ["", f"[[{k}]]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in row.items()]
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
+    text = "\n".join(lines) + "\n"
+    tomllib.loads(text)  # what is written must read back
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # atomic: a reader sees the old file or the new one
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     scenario_mod.load(out)  # what we wrote must load
     return out
 
@@ -320,6 +333,27 @@ def main(args) -> int:
             except ValueError:
                 print(f"flapsim tune: --start {item!r}: expected NAME=NUMBER", file=sys.stderr)
                 return 2
+            if not (math.isfinite(start[k.strip()]) and start[k.strip()] > 0):
+                print(f"flapsim tune: --start {item!r}: a gain must be a finite number > 0", file=sys.stderr)
+                return 2
+    if not (math.isfinite(args.effort_weight) and args.effort_weight >= 0):
+        print(f"flapsim tune: --effort-weight must be a finite number >= 0, got {args.effort_weight!r}", file=sys.stderr)
+        return 2
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        print(f"flapsim tune: --seconds must be a finite number > 0, got {args.seconds!r}", file=sys.stderr)
+        return 2
+    out_path = Path(args.out) if args.out else None
+    if out_path is not None:  # checked before the search, not after it
+        from .cli import _writable_dir
+
+        why = (f"{out_path} is a folder" if out_path.is_dir() else _writable_dir(out_path.parent))
+        if why:
+            print(f"flapsim tune: --out {args.out}: {why}", file=sys.stderr)
+            return 2
+        if out_path.exists() and not args.force:
+            print(f"flapsim tune: --out {args.out} exists; give --force to replace it, or another path",
+                  file=sys.stderr)
+            return 2
     backend = RayBackend(args.ray, args.workers) if args.ray else LocalBackend(args.workers)
     try:
         r = tune(cases, kind=args.controller, start=start, generations=args.generations, population=args.population,
@@ -330,15 +364,28 @@ def main(args) -> int:
         return 2
     finally:
         backend.close()
-    if args.out:
-        r["scenario_file"] = str(write_scenario(args.out, cases[0].scenario, r))
+    write_error = None
+    if out_path is not None:
+        try:
+            r["scenario_file"] = str(write_scenario(out_path, cases[0].scenario, r))
+        except (OSError, ValueError) as exc:  # the search is not lost: the result is still printed
+            write_error = f"could not write {out_path}: {exc}"
+            r["scenario_file"] = None
+            r["write_error"] = write_error
     if args.json:
-        print(json.dumps(r, indent=2))
-        return 0
+        print(json.dumps(r, indent=2, allow_nan=False))
+        if write_error:
+            print(f"flapsim tune: {write_error}", file=sys.stderr)
+        return 1 if write_error else 0
     print(f"tuned the {r['kind']} controller over {', '.join(r['cases'])} ({r['seconds']:g} s each), "
           f"{r['generations']} generations x {r['population']} candidates on {r['backend']}, {r['wall_s']:.0f} s")
     print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
     print("best gains: " + ", ".join(f"{k} = {v:g}" for k, v in r["best"]["gains"].items()))
-    if args.out:
+    if write_error:
+        print(f"flapsim tune: {write_error}", file=sys.stderr)
+        return 1
+    if out_path is not None:
         print(f"saved as a scenario: {r['scenario_file']} (flapsim hover {r['scenario_file']})")
+    else:
+        print("(not saved: give --out PATH to write the best gains as a scenario file)")
     return 0

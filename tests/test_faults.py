@@ -135,3 +135,129 @@ def test_rk4_switched_on_after_binding_advances_the_wake_once_per_step():
             drive.apply(d, pat(d.time))
             mujoco.mj_step(m, d)
     assert aero.wings[0].state.steps == 200
+
+
+# -- 5. wing geometry checked across the chord and the joints' roles -----------------------------------------
+def _wing_model(decl: str, axes=("0 0 1", "0 -1 0")) -> str:
+    """A rectangle wing 0.1 m long, 0.02 m chord (the box geom lies from x = -0.02 to 0, LE at x = 0)."""
+    return f"""<mujoco><option density="1.2"/>
+      <custom><text name="flapsim.wing.w" data="{decl}"/></custom>
+      <worldbody><body name="root"><joint name="stroke" type="hinge" axis="{axes[0]}"/>
+        <geom type="sphere" size="0.005" mass="0.001"/>
+        <body name="wing"><joint name="pitch" type="hinge" axis="{axes[1]}"/>
+          <geom type="box" size="0.01 0.05 0.0005" pos="-0.01 0.05 0" mass="0.0001"/></body></body></worldbody>
+    </mujoco>"""
+
+
+BASE = "body=wing; stroke=stroke; pitch=pitch; planform=rectangle; R=0.1; chord=0.02; a=-1; chord_axis=-1 0 0; span=0 1 0"
+
+
+def test_a_well_declared_wing_binds():
+    Aerodynamics(mujoco.MjModel.from_xml_string(_wing_model(BASE)))
+
+
+@pytest.mark.parametrize("change, words", [
+    (("chord=0.02", "chord=20"), "larger than the geoms"),  # millimetres read as metres
+    (("chord=0.02", "chord=0.2"), "larger than the geoms"),  # a planform far larger than the geom
+    (("chord_axis=-1 0 0", "chord_axis=1 0 0"), "flip it"),
+    (("pitch=pitch", "pitch=stroke"), "named both"),
+    (("planform=rectangle", "strips=1000000000000; planform=rectangle"), "strips must be an integer from 1 to"),
+])
+def test_bad_wing_geometry_is_a_named_error(change, words):
+    from flapsim.coupling import DeclarationError
+
+    with pytest.raises(DeclarationError, match=words) as exc:
+        Aerodynamics(mujoco.MjModel.from_xml_string(_wing_model(BASE.replace(*change))))
+    assert "flapsim.wing.w" in str(exc.value)
+
+
+def test_swapped_stroke_and_pitch_joints_are_a_named_error():
+    from flapsim.coupling import DeclarationError
+
+    swapped = BASE.replace("stroke=stroke; pitch=pitch", "stroke=pitch; pitch=stroke")
+    with pytest.raises(DeclarationError, match="swapped"):
+        Aerodynamics(mujoco.MjModel.from_xml_string(_wing_model(swapped)))
+
+
+# -- 6. flapsim tune keeps a finished search ------------------------------------------------------------------
+def _fake_result():
+    return {"kind": "cascaded", "cases": ["tilt:0"], "before": {"cost": 2.0}, "best": {"cost": 1.0,
+            "gains": {"position_hz": 0.7, "attitude_hz": 3.0}}}
+
+
+def test_tuned_scenario_text_is_escaped_and_reads_back(tmp_path):
+    import tomllib
+
+    from flapsim import scenario, tune
+
+    base = tmp_path / "base.toml"
+    base.write_text('name = "b"\ndescription = "two\\nlines \\"quoted\\" \\\\ back"\n[start]\nposition_m = [0.0, 0.0, 0.3]\n')
+    out = tune.write_scenario(tmp_path / "t.toml", str(base), _fake_result())
+    data = tomllib.loads(out.read_text())
+    assert data["description"].startswith('two\nlines "quoted" \\ back')
+    assert scenario.load(out).gains["attitude_hz"] == 3.0
+    assert not list(tmp_path.glob(".t.toml.*"))  # no temporary file left
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--start", "position_hz=-1"], "finite number > 0"),
+    (["--start", "position_hz=nan"], "finite number > 0"),
+    (["--effort-weight", "nan"], "--effort-weight"),
+    (["--seconds", "inf"], "--seconds"),
+])
+def test_tune_rejects_non_finite_gains_and_weights_before_any_rollout(argv, words, capsys):
+    assert main(["tune", "--cases", "tilt:0", *argv]) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_tune_checks_out_before_the_search(tmp_path, capsys):
+    (tmp_path / "exists.toml").write_text("name = 'x'\n")
+    (tmp_path / "afile").write_text("")
+    for out, words in ((tmp_path / "exists.toml", "give --force"), (tmp_path / "afile" / "t.toml", "not a folder"),
+                       (tmp_path, "is a folder")):
+        assert main(["tune", "--cases", "tilt:0", "--out", str(out)]) == 2
+        assert words in capsys.readouterr().err, out
+
+
+def test_tune_prints_the_result_even_if_writing_fails(tmp_path, monkeypatch, capsys):
+    import json
+
+    from flapsim import tune
+
+    monkeypatch.setattr(tune, "tune", lambda *a, **k: {**_fake_result(), "seconds": 1.0, "generations": 1,
+                                                         "population": 1, "backend": "local", "wall_s": 0.1})
+
+    def broken(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(tune, "write_scenario", broken)
+    assert main(["tune", "--cases", "tilt:0", "--out", str(tmp_path / "t.toml"), "--json"]) == 1
+    cap = capsys.readouterr()
+    r = json.loads(cap.out)
+    assert r["best"]["gains"]["attitude_hz"] == 3.0 and "disk full" in r["write_error"]
+    assert "could not write" in cap.err
+
+
+# -- 7. tracebacks turned into one-line errors ---------------------------------------------------------------
+def test_binary_and_non_utf8_scenario_files_are_named_errors(tmp_path, capsys):
+    (tmp_path / "bin.toml").write_bytes(b"name = \"x\"\x00\x01")
+    (tmp_path / "latin.toml").write_bytes("description = 'caf\xe9'".encode("latin-1"))
+    for f, words in (("bin.toml", "binary"), ("latin.toml", "UTF-8")):
+        assert main(["hover", str(tmp_path / f)]) == 2
+        assert words in capsys.readouterr().err
+
+
+def test_a_folder_named_like_a_built_in_scenario_does_not_shadow_it(tmp_path, monkeypatch):
+    from flapsim import scenario
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "hover").mkdir()
+    assert scenario.load("hover").name == "hover"
+
+
+def test_hover_json_has_null_not_nan_for_an_empty_window(capsys):
+    import json
+
+    assert main(["hover", "hover", "--seconds", "0.3", "--json"]) == 0
+    text = capsys.readouterr().out
+    assert "NaN" not in text and json.loads(text)["position_rms_m"] is None

@@ -212,9 +212,8 @@ def _ancestors(model, body: int) -> list[int]:
     return chain
 
 
-def _span_extent(model, body: int, origin: np.ndarray, span: np.ndarray) -> tuple[float, str]:
-    """Farthest reach of the body's geoms along ``span`` from ``origin`` (body frame), m."""
-    best, best_name = -math.inf, ""
+def _geom_points(model, body: int):
+    """(geom name, corners of its bounding box in the body frame (8, 3)) for every geom of ``body``."""
     for g in range(model.ngeom):
         if int(model.geom_bodyid[g]) != body:
             continue
@@ -223,11 +222,51 @@ def _span_extent(model, body: int, origin: np.ndarray, span: np.ndarray) -> tupl
         mujoco.mju_quat2Mat(rot, model.geom_quat[g])
         rot = rot.reshape(3, 3)
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half + centre
-        pts = model.geom_pos[g] + corners @ rot.T
+        yield _name(model, mujoco.mjtObj.mjOBJ_GEOM, g), model.geom_pos[g] + corners @ rot.T
+
+
+def _span_extent(model, body: int, origin: np.ndarray, span: np.ndarray) -> tuple[float, str]:
+    """Farthest reach of the body's geoms along ``span`` from ``origin`` (body frame), m."""
+    best, best_name = -math.inf, ""
+    for name, pts in _geom_points(model, body):
         reach = float(np.max((pts - origin) @ span))
         if reach > best:
-            best, best_name = reach, _name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+            best, best_name = reach, name
     return best, best_name
+
+
+def _chord_extent(model, body: int, origin: np.ndarray, chord: np.ndarray) -> tuple[float, float]:
+    """Extent of the body's geoms along ``chord`` from ``origin`` (body frame): (lowest, highest), m."""
+    lo, hi = math.inf, -math.inf
+    for _, pts in _geom_points(model, body):
+        proj = (pts - origin) @ chord
+        lo, hi = min(lo, float(proj.min())), max(hi, float(proj.max()))
+    return lo, hi
+
+
+#: Most strips per wing: each strip carries a shedding buffer and remembered filaments (about 1.2 MB
+#: per 10 strips); beyond this the memory, not the accuracy, is what grows (40 strips are within 0.5 %).
+MAX_STRIPS = 2000
+
+
+def _check_joint_roles(model, element, f, joints, body, span, up) -> None:
+    """At the reference pose the pitch axis runs along the span and the stroke axis across it (along ``up``)."""
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    span_w = d.xmat[body].reshape(3, 3) @ span
+    for role, want_along in (("pitch", True), ("stroke", False)):
+        j = joints[role]
+        if j is None:
+            continue
+        c = abs(float(d.xaxis[j] @ span_w))
+        if want_along and c < 0.7:
+            raise DeclarationError(
+                f"<text name='{element}'>: the pitch joint '{f['pitch']}' turns about an axis {math.degrees(math.acos(min(c, 1))):.0f} "
+                f"deg from the span: a wing pitches about its span (are stroke and pitch swapped?)")
+        if not want_along and c > 0.7:
+            raise DeclarationError(
+                f"<text name='{element}'>: the stroke joint '{f['stroke']}' turns about the span: a wing strokes "
+                f"about an axis across its span (are stroke and pitch swapped?)")
 
 
 def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> list[WingDeclaration]:
@@ -273,6 +312,9 @@ def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> l
                 raise DeclarationError(f"<text name='{element}'>: {role}='{f[role]}' names no joint of the model")
             if int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_HINGE):
                 raise DeclarationError(f"<text name='{element}'>: {role} joint '{f[role]}' must be a hinge")
+            for other, jo in joints.items():
+                if jo == j:
+                    raise DeclarationError(f"<text name='{element}'>: joint '{f[role]}' is named both {other} and {role}")
             if int(model.jnt_bodyid[j]) not in chain:
                 raise DeclarationError(
                     f"<text name='{element}'>: {role} joint '{f[role]}' is not on the chain of body '{f['body']}' "
@@ -281,8 +323,9 @@ def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> l
             joints[role] = j
         planform = _planform(element, f, model)
         strips_raw = f.get("strips", "20")
-        if not strips_raw.isdigit() or int(strips_raw) < 1:
-            raise DeclarationError(f"<text name='{element}'>: strips must be an integer >= 1, got '{strips_raw}'")
+        if not strips_raw.isdigit() or not 1 <= int(strips_raw) <= MAX_STRIPS:
+            raise DeclarationError(f"<text name='{element}'>: strips must be an integer from 1 to {MAX_STRIPS}, "
+                                   f"got '{strips_raw}'")
         spacing = f.get("spacing", "uniform")
         if spacing not in ("uniform", "cosine"):
             raise DeclarationError(f"<text name='{element}'>: spacing must be 'uniform' or 'cosine', got '{spacing}'")
@@ -305,6 +348,19 @@ def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> l
                 f"<text name='{element}'>: the planform reaches R = {planform.R:.6g} m but the geoms of body "
                 f"'{f['body']}' reach only {reach:.6g} m from the stroke axis (farthest: geom '{geom}')"
             )
+        # the chord: the planform must lie over the geoms along chord_axis (from the LE to the TE), not beside them
+        c_lo = float(np.min(-wing.b * (1.0 + wing.a)))  # leading edges, m along chord_axis from the hinge line
+        c_hi = float(np.max(wing.b * (1.0 - wing.a)))  # trailing edges
+        g_lo, g_hi = _chord_extent(model, body, origin, chord)
+        tol = 0.15 * (c_hi - c_lo) + 1e-6
+        if c_hi > g_hi + tol or c_lo < g_lo - tol:
+            flipped = -c_lo <= g_hi + tol and c_hi <= -g_lo + tol  # it would fit the other way round
+            why = ("chord_axis points from the trailing edge to the leading edge of the geoms: flip it"
+                   if flipped else "the planform's chords are larger than the geoms (units? flapsim takes metres)")
+            raise DeclarationError(
+                f"<text name='{element}'>: the planform spans {c_lo:.4g} to {c_hi:.4g} m along chord_axis but the "
+                f"geoms of body '{f['body']}' only {g_lo:.4g} to {g_hi:.4g} m: {why}")
+        _check_joint_roles(model, element, f, joints, body, span, up)
         stroke = joints["stroke"]
         up_body = int(model.body_parentid[int(model.jnt_bodyid[stroke])]) if stroke is not None else 0
         decls.append(WingDeclaration(name, element, body, stroke, joints["deviation"], joints["pitch"], wing,
