@@ -301,7 +301,8 @@ def cmd_hover(args) -> int:
         return 0
     tr = s["trim"]
     print(f"{sc.name}: {sc.description} [controller: {s['controller']}]")
-    print(f"trim: amplitude {tr['amplitude']:.4f} rad, bias {tr['bias']:+.4f} rad, body pitch "
+    unit = "V" if sc.variant == "robot" else "rad"  # the robot's commands are voltages
+    print(f"trim: amplitude {tr['amplitude']:.4f} {unit}, bias {tr['bias']:+.4f} {unit}, body pitch "
           f"{tr['body_pitch_deg']:+.2f} deg at {tr['frequency']:g} Hz; residual force "
           f"{max(abs(v) for v in tr['residual_force_N']):.1e} N, moment {max(abs(v) for v in tr['residual_moment_Nm']):.1e} N m")
     if s["position_rms_m"] is None:

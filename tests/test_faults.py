@@ -261,3 +261,41 @@ def test_hover_json_has_null_not_nan_for_an_empty_window(capsys):
     assert main(["hover", "hover", "--seconds", "0.3", "--json"]) == 0
     text = capsys.readouterr().out
     assert "NaN" not in text and json.loads(text)["position_rms_m"] is None
+
+
+# -- install anywhere: the wheel carries the models and scenarios ---------------------------------------------
+@pytest.mark.slow
+def test_the_wheel_carries_every_model_and_scenario(tmp_path):
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
+                    str(tmp_path), str(root)], check=True, capture_output=True)
+    (wheel,) = tmp_path.glob("flapsim-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    shipped = {n.split("/share/flapsim/", 1)[1] for n in names if "/share/flapsim/" in n}
+    wanted = {str(p.relative_to(root)) for p in (root / "models").rglob("*.xml")} | \
+             {str(p.relative_to(root)) for p in (root / "scenarios").glob("*.toml")}
+    assert wanted <= shipped, wanted - shipped
+
+
+def test_installed_data_is_found_when_there_is_no_source_tree(tmp_path, monkeypatch):
+    import sysconfig
+
+    from flapsim import paths
+
+    share = tmp_path / "prefix" / "share" / "flapsim"
+    (share / "models" / "mjcf").mkdir(parents=True)
+    (share / "scenarios").mkdir()
+    monkeypatch.setattr(sysconfig, "get_paths", lambda *a, **k: {"data": str(tmp_path / "prefix")})
+    assert paths.data_root(source=tmp_path / "no_checkout") == share
+
+
+@pytest.mark.parametrize("scene, camera", [("robofly/scene.xml", "side"), ("hummingbird/scene_robot.xml", "track"),
+                                           ("hummingbird/scene.xml", "track"), ("hummingbird/scene_passive.xml", "track")])
+def test_every_model_has_a_camera(scene, camera):
+    m = mujoco.MjModel.from_xml_path(str(model_path(scene)))
+    assert m.camera(camera).id >= 0

@@ -41,6 +41,8 @@
             contype="1" conaffinity="1"/>
       <geom name="gearbox" type="box" size="0.006 0.016 0.004" pos="0 0 0.004" rgba="0.5 0.5 0.55 1"/>
       <site name="imu" pos="0 0 0" size="0.003"/>
+      <!-- follows the vehicle's centre of mass from 0.5 m, front left, slightly above -->
+      <camera name="track" mode="trackcom" pos="0.35 -0.35 0.15" xyaxes="0.707 0.707 0 -0.2 0.2 0.96"/>
       <body name="stroke_left" pos="0 0.015 0.008">
         <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-11 1e-11 1e-11"/>
         <joint name="stroke_left" class="stroke" axis="0 0 1"/>

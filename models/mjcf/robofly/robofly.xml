@@ -25,6 +25,8 @@
   </custom>
 
   <worldbody>
+    <!-- a view of the whole stroke from the side and above: 1.08 m from the stroke axis, 34 deg down -->
+    <camera name="side" pos="0.9 0 0.6" xyaxes="0 1 0 -0.555 0 0.832" fovy="45"/>
     <body name="gearbox" pos="0 0 0" childclass="robofly">
       <geom name="gearbox" type="box" size="0.03 0.02 0.03" pos="0 0 0.05" rgba="0.3 0.3 0.35 1"/>
       <body name="stroke_arm">
