@@ -354,13 +354,26 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help, unless the help already says it (or there is none to show)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "default" in h or action.default in (None, False, argparse.SUPPRESS):
+            return h
+        return super()._get_help_string(action)
+
+
 def main(argv=None) -> int:
     from .kinematics import ROTATION_TIMINGS
 
-    p = argparse.ArgumentParser(prog="flapsim", description="The indicial-Polhamus aerodynamics in MuJoCo")
+    p = argparse.ArgumentParser(prog="flapsim", description="The indicial-Polhamus aerodynamics in MuJoCo",
+                                epilog="examples: flapsim hover --rrd out/hover.rrd; flapsim robofly; "
+                                       "flapsim COMMAND --help")
     p.add_argument("--version", action="version", version=f"flapsim {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("robofly", help="the paper's Robofly validation, stage by stage")
+    r = sub.add_parser("robofly", help="the paper's Robofly validation, stage by stage", formatter_class=_Help,
+                       epilog='examples: flapsim robofly; flapsim robofly --sweep; flapsim robofly --wake-log --wake first-round')
     r.add_argument("--timing", choices=sorted(ROTATION_TIMINGS), default="advanced",
                    help="rotation timing of Sane & Dickinson 2001 (default: advanced, as the paper's data)")
     r.add_argument("--cycles", type=float, default=None,
@@ -391,7 +404,8 @@ def main(argv=None) -> int:
                    help="log every N-th step to the recording (reversals are always logged; default 1)")
     r.add_argument("--strip-arrows", action="store_true", help="draw one force arrow per strip in the recording")
     r.set_defaults(func=cmd_robofly)
-    h = sub.add_parser("hover", help="fly a hover scenario of the hummingbird robot in closed loop")
+    h = sub.add_parser("hover", help="fly a hover scenario of the hummingbird robot in closed loop", formatter_class=_Help,
+                       epilog='examples: flapsim hover; flapsim hover tilt --json; flapsim hover push --variant actuated --controller lqr')
     h.add_argument("scenario", nargs="?", default="hover",
                    help="scenario name (hover, step, tilt, push, gust, open_loop, hover_passive) or a .toml path")
     h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
@@ -403,13 +417,15 @@ def main(argv=None) -> int:
     h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
                    help="the controller (default: the scenario's controller_kind, cascaded unless it says lqr)")
     h.set_defaults(func=cmd_hover)
-    mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes")
+    mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes", formatter_class=_Help,
+                       epilog='examples: flapsim modes; flapsim modes --variant actuated --json')
     mo.add_argument("--variant", choices=["robot", "actuated", "passive"], default="robot",
                     help="the robot as built (default), or an idealised servo-driven variant")
     mo.add_argument("--beats", type=int, default=1, help="wingbeats per identification run (default 1)")
     mo.add_argument("--json", action="store_true", help="print A, B (with units), the modes and the trim as JSON")
     mo.set_defaults(func=cmd_modes)
-    t = sub.add_parser("tune", help="search hover-controller gains over disturbance cases, in parallel")
+    t = sub.add_parser("tune", help="search hover-controller gains over disturbance cases, in parallel", formatter_class=_Help,
+                       epilog='examples: flapsim tune --cases tilt:0,push:1 --out out/tuned.toml; flapsim hover out/tuned.toml')
     t.add_argument("--cases", default="tilt:0,tilt:1,push:0,push:1",
                    help="SCENARIO:SEED,... (the seed draws the disturbance's direction and the sensor noise)")
     t.add_argument("--controller", choices=["cascaded", "lqr"], default="cascaded", help="which gains to tune")
@@ -427,7 +443,8 @@ def main(argv=None) -> int:
     t.add_argument("--force", action="store_true", help="replace an existing --out file")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=cmd_tune)
-    b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side")
+    b = sub.add_parser("bench", help="time the aerodynamics per step next to bare MuJoCo, side by side", formatter_class=_Help,
+                       epilog='examples: flapsim bench; flapsim bench --quick --json')
     b.add_argument("--repeats", type=int, default=9, help="interleaved repetitions, medians reported (default 9)")
     b.add_argument("--steps", type=int, default=2000, help="timed steps per case and repetition (default 2000)")
     b.add_argument("--quick", action="store_true", help="tiny runs that only check the benchmark works (CI)")

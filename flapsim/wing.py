@@ -45,7 +45,7 @@ def _check_finite_positive(name: str, value: float) -> float:
     return value
 
 
-# The public Drosophila melanogaster outline (data.md section 1): leading and
+# The public Drosophila melanogaster outline (a third-party transcription of a public Drosophila melanogaster wing-shape data set): leading and
 # trailing edges as 6th-order polynomials in the radial coordinate X (mm) from
 # the stroke axis, valid for 0.3289 <= X <= 3.3329 mm.  The polynomials give the
 # edge ordinate in mm, positive towards the leading edge, measured from the line
@@ -186,7 +186,7 @@ class Planform:
     def drosophila(cls, *, R: float, r_root: float | None = None) -> "Planform":
         """The public *Drosophila melanogaster* outline scaled to tip radius ``R`` (m).
 
-        The outline (data.md section 1: R = 3.004 mm wing length, root offset
+        The outline (the same public data set: R = 3.004 mm wing length, root offset
         0.3289 mm, edges as 6th-order polynomials) is scaled uniformly so that
         the tip lies at ``R`` from the stroke axis; by default the root offset
         keeps the fly's ratio (0.3289/3.3329 of R).  The pitch axis is the

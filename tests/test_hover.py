@@ -18,7 +18,7 @@ from flapsim.paths import model_path
 # -- the model ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("variant, nu", [("actuated", 18), ("passive", 12)])
 def test_model_counts_and_mass(variant, nu):
-    """Purdue hummingbird robot: 12.45 g (torso 10.907 g, wings 0.7707 g each; data.md section 4)."""
+    """Purdue hummingbird robot: 12.45 g (torso 10.907 g, wings 0.7707 g each: flappy/urdf/fwmav/flapper_sc_nominal.urdf)."""
     m = mujoco.MjModel.from_xml_path(str(model_path(f"hummingbird/hummingbird{'' if variant == 'actuated' else '_passive'}.xml")))
     assert (m.nq, m.nv, m.nu, m.nbody, m.nsensor) == (13, 12, nu, 8, 4)
     assert m.body_subtreemass[1] == pytest.approx(12.45e-3, rel=1e-3)
@@ -29,7 +29,7 @@ def test_model_counts_and_mass(variant, nu):
 
 
 def test_planform_reproduces_the_published_wing():
-    """R = 70 mm, mean chord 21.2 mm, r11 = 0.4508, r22 = 0.2842 (data.md section 4); the tabulated outline to 1.5 %."""
+    """R = 70 mm, mean chord 21.2 mm, r11 = 0.4508, r22 = 0.2842 (flappy/envs/config/mav_config_list.json, entry 0); the tabulated outline to 1.5 %."""
     from flapsim.coupling import Aerodynamics
 
     m = mujoco.MjModel.from_xml_path(str(model_path("hummingbird/hummingbird.xml")))
@@ -208,7 +208,7 @@ def test_step_moves_to_the_new_setpoint(flown):
 
 
 def test_open_loop_hover_diverges_in_pitch(flown):
-    """Insect hover is unstable without feedback (data.md section 5): with the command frozen after a flying
+    """Insect hover is unstable without feedback (Sun & Xiong 2005, J. Exp. Biol. 208:447): with the command frozen after a flying
     hover the vehicle runs away in pitch; before the freeze the controller held it."""
     r = flown["open_loop"]
     assert np.max(np.abs(r.rpy_deg[:, 1])) > 20.0

@@ -89,7 +89,7 @@ def test_linear_model_predicts_the_full_simulation_over_six_wingbeats(model):
 def test_modes_are_those_of_insect_hover_qualitatively(model):
     lon = model.modes(linear.LONGITUDINAL)
     kinds = [m.kind for m in lon]
-    # data.md section 5: an unstable oscillatory longitudinal mode and two subsidence modes (and neutral position)
+    # Sun & Xiong 2005 (J. Exp. Biol. 208:447): an unstable oscillatory longitudinal mode and two subsidence modes (and neutral position)
     assert kinds.count("unstable oscillatory") == 1
     assert kinds.count("subsidence") == 2
     osc = next(m for m in lon if m.kind == "unstable oscillatory")

@@ -21,7 +21,7 @@ from flapsim import (
 from flapsim.aero.indicial import KUSSNER, WAGNER
 
 WING = Wing.from_planform(Planform.drosophila(R=0.25), 12, r_inactive=0.06)
-F = 0.168  # Hz, Robofly (data.md section 1)
+F = 0.168  # Hz, Robofly (the paper, Section 8)
 OMEGA = 2 * math.pi * F
 PHI = math.radians(70)
 

@@ -10,7 +10,7 @@ from flapsim.wing import GeometryError, Planform, Wing
 
 
 def test_drosophila_outline_matches_published_figures():
-    """Area 2.66 mm^2, mean chord 0.8854 mm, r2 = 0.580, r3 = 0.618 (data.md section 1).
+    """Area 2.66 mm^2, mean chord 0.8854 mm, r2 = 0.580, r3 = 0.618 (the public Drosophila wing-shape data set this outline transcribes).
 
     The published figures are given to 3-4 digits, hence the 0.2 % tolerance.
     r2, r3 are radii of gyration of area about the wing base, over the wing length 3.004 mm.

@@ -231,7 +231,7 @@ class Aerodynamics:
     stabilise_added_mass : bool, optional
         The added-mass forces use accelerations of the previous step (an
         explicit, loosely coupled scheme), which diverges when the added
-        inertia outweighs the wing's own (data.md section 6: all wings in oil,
+        inertia outweighs the wing's own (as PteraSoftware found when coupling to MuJoCo: all wings in oil,
         insect wings in air).  With this on (default), each declared wing joint
         gets an artificial inertia M~ of half its largest added inertia in
         ``dof_armature``, cancelled by ``qfrc_applied = M~ qacc`` of the previous

@@ -196,7 +196,7 @@ class LinearModel:
                 if m.time_s:
                     beats.append(f"{'doubling' if m.eigenvalue.real > 0 else 'half-life'} {m.time_s / T:.1f}")
                 lines.append("  " + m.describe() + (f"  (beats: {', '.join(beats)})" if beats else ""))
-        lines.append("insect hover for comparison (data.md section 5, Sun & Xiong 2005, bumblebee, T = 6.4 ms): "
+        lines.append("insect hover for comparison (Sun & Xiong 2005, J. Exp. Biol. 208:447, bumblebee, T = 6.4 ms): "
                      "longitudinal unstable oscillatory, period 0.32 s (50 beats), doubling 0.1 s (16 beats); "
                      "subsidence, half-life 0.024 s (3.8 beats) and 0.37 s (58 beats)")
         return "\n".join(lines)

@@ -1,7 +1,7 @@
 """Wingbeat parameters that a flight controller commands, and a generator that applies them smoothly.
 
 A :class:`WingbeatCommand` holds the control inputs of a two-winged flapper
-(data.md section 4, the Purdue hummingbird robot's set):
+(the Purdue hummingbird robot's set: purdue-biorobotics/flappy, Tu et al. 2019):
 
 * ``amplitude`` -- collective stroke amplitude (thrust), rad;
 * ``differential`` -- left minus right amplitude (roll), rad;
@@ -32,7 +32,7 @@ __all__ = ["WingbeatCommand", "LIMITS", "ModulatedWingbeat"]
 
 TWO_PI = 2.0 * math.pi
 
-#: Allowed range of every command, in its unit (stroke limit 1.63 rad and split cycle 0.1: data.md section 4).
+#: Allowed range of every command, in its unit (stroke limit 1.63 rad and split cycle 0.1: the robot's, purdue-biorobotics/flappy).
 LIMITS = {
     "amplitude": (0.2, 1.55),
     "differential": (-0.5, 0.5),
