@@ -101,6 +101,18 @@ def _timing_label(timing) -> str:
     return f"flip over {dur:g} of a cycle, starting {start:+g} from reversal"
 
 
+def _bad_file(path) -> str | None:
+    """Why an output file cannot be written at ``path`` (None if it can): checked before any simulation."""
+    p = Path(path)
+    if p.is_dir():
+        return "is a folder, not a file"
+    return _writable_dir(p.parent)
+
+
+#: The most memory a Robofly run may ask for its traces, bytes.
+MAX_TRACE_BYTES = 4 * 2**30
+
+
 def cmd_robofly(args) -> int:
     from . import robofly
     from .kinematics import ROTATION_TIMINGS
@@ -109,6 +121,17 @@ def cmd_robofly(args) -> int:
     why = _writable_dir(args.out)
     if why:
         print(f"flapsim robofly: --out {args.out}: {why}", file=sys.stderr)
+        return 2
+    if args.rrd and (why := _bad_file(args.rrd)):
+        print(f"flapsim robofly: --rrd {args.rrd}: {why}", file=sys.stderr)
+        return 2
+    h = args.timestep if args.timestep is not None else 0.006
+    cycles_max = args.cycles if args.cycles is not None else robofly.MAX_CYCLES
+    need = cycles_max / robofly.FREQUENCY_HZ / h * 15 * 8  # 15 float64 traces per step
+    if need > MAX_TRACE_BYTES:
+        print(f"flapsim robofly: {cycles_max:g} cycles at a {h:g} s timestep need {need / 2**30:.1f} GiB for the "
+              f"traces (at most {MAX_TRACE_BYTES / 2**30:.0f} GiB): fly fewer cycles or a longer timestep",
+              file=sys.stderr)
         return 2
     if args.sweep or args.sensitivity:
         from . import validation
@@ -287,6 +310,9 @@ def cmd_hover(args) -> int:
     from .coupling import NonFiniteForceError, SimulationDivergedError
     from .hover.trim import TrimError
 
+    if args.rrd and (why := _bad_file(args.rrd)):
+        print(f"flapsim hover: --rrd {args.rrd}: {why}", file=sys.stderr)
+        return 2
     try:
         res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
     except TrimError as exc:
@@ -362,6 +388,10 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         if "default" in h or action.default in (None, False, argparse.SUPPRESS):
             return h
         return super()._get_help_string(action)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a run as Ctrl-C does: the recordings are closed on the way out
 
 
 def main(argv=None) -> int:
@@ -458,9 +488,22 @@ def main(argv=None) -> int:
         p.error("--start-phase must lie in [-1, 1] (cycles)")
     if getattr(args, "rrd_every", 1) < 1:
         p.error("--rrd-every must be an integer >= 1")
-    if getattr(args, "timestep", None) is not None and not (args.timestep > 0):
-        p.error("--timestep must be a positive number of seconds")
-    return args.func(args)
+    if getattr(args, "timestep", None) is not None and not (math.isfinite(args.timestep) and args.timestep > 0):
+        p.error("--timestep must be a finite positive number of seconds")
+    import signal
+    import threading
+
+    prev = None
+    if threading.current_thread() is threading.main_thread():
+        prev = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: what was finished is kept, one line says so
+        print("flapsim: interrupted; recordings and files written so far are kept", file=sys.stderr)
+        return 130
+    finally:
+        if prev is not None:
+            signal.signal(signal.SIGTERM, prev)
 
 
 if __name__ == "__main__":

@@ -291,6 +291,9 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
         bad = sorted(set(comps) - set(COMPONENT_NAMES))
         if bad:
             raise ScenarioError(f"{source}: aero.components: unknown {bad}; known: {list(COMPONENT_NAMES)}")
+        if "quasi_steady" not in comps and "polhamus" not in comps:
+            raise ScenarioError(f"{source}: aero.components {comps}: no component that produces lift (quasi_steady or "
+                                f"polhamus); the vehicle cannot be trimmed for hover")
         kw["components"] = tuple(comps)
     me = data.get("metrics", {})
     _keys(f"{source}: [metrics]", me, {"settle_after_s", "settle_band_m"})

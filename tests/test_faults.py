@@ -299,3 +299,53 @@ def test_installed_data_is_found_when_there_is_no_source_tree(tmp_path, monkeypa
 def test_every_model_has_a_camera(scene, camera):
     m = mujoco.MjModel.from_xml_path(str(model_path(scene)))
     assert m.camera(camera).id >= 0
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["robofly", "--cycles", "1e9"], "GiB for the traces"),
+    (["robofly", "--cycles", "4", "--timestep", "1e-9"], "GiB for the traces"),
+    (["robofly", "--rrd", "."], "is a folder"),
+    (["hover", "--rrd", "/proc/version/x.rrd"], "not a folder"),
+])
+def test_impossible_requests_are_refused_before_any_work(argv, words, capsys):
+    assert main(argv) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_infinite_timestep_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        main(["robofly", "--timestep", "inf"])
+    assert "finite positive" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("components", [[], ["added_mass_dirichlet", "added_mass_kutta"]])
+def test_a_scenario_without_lift_is_refused_at_load(components, tmp_path):
+    from flapsim import scenario
+
+    f = tmp_path / "nolift.toml"
+    f.write_text(f"name = 'n'\n[aero]\ncomponents = {components!r}\n".replace("'", '"'))
+    with pytest.raises(scenario.ScenarioError, match="no component that produces lift"):
+        scenario.load(f)
+
+
+@pytest.mark.slow
+def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rrd = tmp_path / "cut.rrd"
+    env = {**os.environ, "HOME": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-m", "flapsim", "hover", "--seconds", "30", "--rrd", str(rrd)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (rrd.exists() and rrd.stat().st_size > 100_000):
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "interrupted" in err and "Traceback" not in err
+    ok = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True, env=env, timeout=120)
+    assert ok.returncode == 0, ok.stdout + ok.stderr

@@ -220,6 +220,10 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             if progress and time.perf_counter() - last_print > 0.5 and sim_s > 3:
                 last_print = time.perf_counter()
                 print(_progress_bar((i + 1) / n, last_print - wall0), end="", file=sys.stderr, flush=True)
+    except BaseException:  # a failure or an interruption: the recording keeps what was logged, and is closed
+        if recorder is not None:
+            recorder.close({"status": "failed", "sim_time_s": float(d.time) - t0})
+        raise
     finally:
         if progress and sim_s > 3:
             print(file=sys.stderr)

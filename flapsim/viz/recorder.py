@@ -36,6 +36,10 @@ import numpy as np
 from .. import __version__
 from ..aero import COMPONENT_NAMES
 
+#: Points of the body's and the setpoint's path drawn (and kept) at a time, and how often it is redrawn (s).
+PATH_POINTS = 1000
+PATH_EVERY_S = 0.5
+
 __all__ = ["RerunRecorder"]
 
 SERIES = COMPONENT_NAMES + ("total",)
@@ -104,6 +108,7 @@ class RerunRecorder:
         self._extra: dict[str, list] = {}
         self._points: dict[str, list] = {}
         self._paths: dict[str, list] = {}
+        self._path_logged: dict[str, float] = {}
         self._extra_names: dict[str, tuple] = {}
 
         t0 = time.perf_counter()
@@ -388,8 +393,8 @@ class RerunRecorder:
                     colors.append([200, 60, 60] if wake.gamma[f, :, j].sum() > 0 else [60, 120, 200])
             self.rec.log(f"world/wake/{w.name}", rr.LineStrips3D(strips, colors=colors))
 
-    def flush(self) -> None:
-        """Send the buffered rows and flush them to the file."""
+    def flush(self, final: bool = False) -> None:
+        """Send the buffered rows and flush them to the file (``final``: the paths are drawn whatever their age)."""
         n = self._rows
         if n == 0 or self._closed:
             return
@@ -435,10 +440,15 @@ class RerunRecorder:
                 ts = np.array([r[0] for r in rows])
                 pts = np.array([r[1] for r in rows])
                 send(f"world/{name}", [rr.TimeColumn("sim_time", duration=ts)], rr.Points3D.columns(positions=pts))
-                self._paths.setdefault(name, []).append(pts)
-                self.rec.set_time("sim_time", duration=float(ts[-1]))
-                self.rec.log(f"world/{name}_path", rr.LineStrips3D([np.concatenate(self._paths[name])[-4000:]],
-                                                                   colors=[[40, 160, 60]]))
+                # the drawn path is the last PATH_POINTS points: only those are kept (memory stays bounded), and
+                # it is redrawn at most every PATH_EVERY_S of simulated time (each redraw is a whole line strip:
+                # at every flush, twice a wingbeat, it made most of the file)
+                path = np.concatenate(self._paths.get(name, []) + [pts])[-PATH_POINTS:]
+                self._paths[name] = [path]
+                if float(ts[-1]) >= self._path_logged.get(name, -math.inf) + PATH_EVERY_S or final:
+                    self._path_logged[name] = float(ts[-1])
+                    self.rec.set_time("sim_time", duration=float(ts[-1]))
+                    self.rec.log(f"world/{name}_path", rr.LineStrips3D([path], colors=[[40, 160, 60]]))
                 self._points[name] = []
         for name, rows in self._extra.items():
             if rows:
@@ -483,7 +493,7 @@ class RerunRecorder:
         """Flush everything, write the summary and close the file."""
         if self._closed:
             return
-        self.flush()
+        self.flush(final=True)
         if summary:
             self._summary = summary
             self._log_info()
