@@ -14,9 +14,9 @@ def test_reset_and_step_follow_the_specs():
     env = fenv.hover_env(seed=1, time_limit=0.2)
     spec = env.action_spec()
     lo, hi = np.array(spec.minimum), np.array(spec.maximum)
-    from flapsim.hover.wingbeat import LIMITS
+    from flapsim.hover.drive import VOLTAGE_LIMITS as LIMITS  # the robot's: its voltage command
 
-    assert spec.shape == (6,) and spec.name.split("\t") == list(LIMITS)
+    assert spec.shape == (4,) and spec.name.split("\t") == list(LIMITS)
     np.testing.assert_array_equal(lo, [LIMITS[n][0] for n in LIMITS])
     np.testing.assert_array_equal(hi, [LIMITS[n][1] for n in LIMITS])
     obs_spec = env.observation_spec()
@@ -37,7 +37,7 @@ def test_reset_and_step_follow_the_specs():
         ts = env.step(env.task.trim_action)
         steps += 1
     assert steps == math.ceil(0.2 / env.control_timestep() - 1e-9)
-    with pytest.raises(ValueError, match="action must be 6 finite numbers"):
+    with pytest.raises(ValueError, match="action must be 4 finite numbers"):
         env.reset()
         env.step(np.zeros(5))
 
@@ -50,7 +50,7 @@ def _rollout(seed, n, actions_seed=7):
     out = [np.concatenate([ts.observation[k] for k in sorted(ts.observation)])]
     rewards = []
     for _ in range(n):
-        a = env.task.trim_action + rng.normal(0.0, 0.05, 6) * (spec.maximum - spec.minimum)
+        a = env.task.trim_action + rng.normal(0.0, 0.05, spec.shape[0]) * (spec.maximum - spec.minimum)
         ts = env.step(np.clip(a, spec.minimum, spec.maximum))
         out.append(np.concatenate([ts.observation[k] for k in sorted(ts.observation)]))
         rewards.append(ts.reward)
@@ -81,8 +81,12 @@ def test_a_random_action_rollout_runs_without_mujoco_warnings_and_recompiles_saf
     assert isinstance(first_model, int)
 
 
-def test_the_trimmed_wingbeat_held_constant_keeps_the_vehicle_aloft_for_the_first_wingbeats():
-    env = fenv.hover_env(seed=0, options=FIXED)
+@pytest.mark.parametrize("variant", ["robot", "actuated"])
+def test_the_trimmed_wingbeat_held_constant_keeps_the_vehicle_aloft_for_the_first_wingbeats(variant):
+    """Open loop at the trim: the altitude holds for six wingbeats.  The robot's pitch mode doubles in 9
+    wingbeats (README, modes), so by then it has tilted and its reward is low; the idealised vehicle's
+    doubles in 39 and it is still level (reward > 0.5)."""
+    env = fenv.hover_env(seed=0, variant=variant, options=FIXED)
     ts = env.reset()
     z0 = float(ts.observation["position"][2])
     beats = 0.0
@@ -93,7 +97,8 @@ def test_the_trimmed_wingbeat_held_constant_keeps_the_vehicle_aloft_for_the_firs
     t = env.physics.data.time
     free_fall = 0.5 * 9.81 * t * t  # 15 cm: what it would have dropped without the aerodynamics' thrust
     assert abs(float(ts.observation["position"][2]) - z0) < 0.1 * free_fall
-    assert ts.reward > 0.5
+    if variant == "actuated":
+        assert ts.reward > 0.5
 
 
 def test_bad_task_options_are_rejected_by_name():
@@ -103,3 +108,14 @@ def test_bad_task_options_are_rejected_by_name():
         fenv.TaskOptions(setpoint=(0.0, 0.3))
     with pytest.raises(ValueError, match="TaskOptions.max_wind"):
         fenv.TaskOptions(max_wind=float("nan"))
+
+
+def test_an_idealised_variant_keeps_its_wingbeat_action():
+    from flapsim.hover.wingbeat import LIMITS
+
+    env = fenv.hover_env(seed=0, variant="actuated", options=FIXED, time_limit=0.1)
+    spec = env.action_spec()
+    assert spec.shape == (6,) and spec.name.split("\t") == list(LIMITS)
+    ts = env.reset()
+    ts = env.step(env.task.trim_action)
+    assert np.all(np.isfinite(ts.observation["position"]))

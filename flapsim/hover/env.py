@@ -10,12 +10,13 @@ Three lines::
   frame), ``accelerometer`` (m/s^2, IMU frame), ``position`` (m, world, e.g.
   motion capture), ``orientation`` (quaternion w x y z), ``setpoint`` (m) and
   ``previous_action`` (the last wingbeat command).
-* **Actions**: the wingbeat command ``(amplitude rad, differential rad, bias rad,
-  split_cycle cycles, frequency Hz, pitch_amplitude rad)``, bounded by
-  :data:`flapsim.hover.wingbeat.LIMITS` in the action spec; a command that
-  would pass the stroke limit (amplitude + |differential|/2 + |bias| > 1.63 rad)
-  has its amplitude reduced.  A command takes effect at the next stroke
-  reversal and blends in over half a wingbeat (:class:`ModulatedWingbeat`).
+* **Actions**: on the robot (the default vehicle) its voltage command ``(amplitude V, differential V,
+  bias V, split_cycle cycles)``, bounded by :data:`flapsim.hover.drive.VOLTAGE_LIMITS` (Flappy's action
+  bounds; each motor's voltage is also clipped to the 18 V supply), applied from the next step as the
+  robot's controller does.  On an idealised variant the wingbeat command ``(amplitude rad, differential
+  rad, bias rad, split_cycle cycles, frequency Hz, pitch_amplitude rad)``, bounded by
+  :data:`flapsim.hover.wingbeat.LIMITS`; a command that would pass the stroke limit has its amplitude
+  reduced, takes effect at the next stroke reversal and blends in over half a wingbeat.
 * **Reward** in (-effort_weight * 6, 1]: ``exp(-|p - p_set|^2 / position_scale^2)
   * exp(-tilt^2 / tilt_scale^2) - effort_weight * sum(((a - a_trim) / range)^2)``.
 * **Termination** (discount 0): the body below ``floor_margin`` m, tilted past
@@ -47,12 +48,13 @@ from dm_env import specs
 from ..aero import AeroConfig
 from ..coupling import DmControlHook
 from ..paths import model_path
-from .vehicle import KEYFRAME, TORSO, VARIANTS, drive, flap_held, place_wings, release, servos_for
-from .wingbeat import LIMITS, ModulatedWingbeat, WingbeatCommand
+from .drive import VoltageDrive
+from .vehicle import KEYFRAME, SERVO_VARIANTS, TORSO, VARIANTS, drive, flap_held, place_wings, release, servos_for
+from .wingbeat import LIMITS, ModulatedWingbeat
 
 __all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
 
-ACTION_NAMES = tuple(LIMITS)
+ACTION_NAMES = tuple(LIMITS)  # the idealised variants' action names; a task's own: HoverTask.action_names
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,18 +136,17 @@ class HoverTask(composer.Task):
     ----------
     trim : flapsim.hover.trim.Trim
         The hover trim (its command is the default action, its attitude the start's).
-    variant : {"actuated", "passive"}
+    variant : {"robot", "actuated", "passive"}
+        The robot (default: the action is its voltage command, amplitude, differential, bias in V and split
+        cycle, within Flappy's limits) or an idealised servo-driven variant (the action is the wingbeat command).
     options : TaskOptions
     config : AeroConfig, optional
     """
 
-    def __init__(self, trim, *, variant: str = "actuated", options: TaskOptions | None = None,
+    def __init__(self, trim, *, variant: str = "robot", options: TaskOptions | None = None,
                  config: AeroConfig | None = None):
-        from .vehicle import SERVO_VARIANTS
-
-        if variant not in SERVO_VARIANTS:
-            raise ValueError(f"the dm_env task flies the idealised servo-driven variants {', '.join(SERVO_VARIANTS)} "
-                             f"(the robot's voltage action is not there yet), got {variant!r}")
+        if variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
         self.options = options or TaskOptions()
         self.trim = trim
         self.variant = variant
@@ -153,12 +154,15 @@ class HoverTask(composer.Task):
         self._hook = DmControlHook(config=config, wind=lambda t: self._wind)
         self._wind = np.zeros(3)
         self._model_address = None
-        self._lo = np.array([LIMITS[n][0] for n in ACTION_NAMES])
-        self._hi = np.array([LIMITS[n][1] for n in ACTION_NAMES])
+        self.command_type = type(trim.command)
+        self.action_names = tuple(self.command_type.LIMITS)
+        self._lo = np.array([self.command_type.LIMITS[n][0] for n in self.action_names])
+        self._hi = np.array([self.command_type.LIMITS[n][1] for n in self.action_names])
         self.trim_action = np.array(trim.command.as_tuple())
         self._previous = self.trim_action.copy()
         self._setpoint = np.asarray(self.options.setpoint, dtype=float)
-        self.pattern = ModulatedWingbeat(trim.command)
+        self._servo_driven = variant in SERVO_VARIANTS
+        self.pattern = ModulatedWingbeat(trim.command) if self._servo_driven else VoltageDrive(trim.command)
         opts = self.options
         h = float(self._root.mjcf_model.option.timestep or 0.002)
         n = max(1, int(round(opts.control_timestep / h)))
@@ -184,20 +188,27 @@ class HoverTask(composer.Task):
         return self._task_observables
 
     def action_spec(self, physics):
-        return specs.BoundedArray(shape=(len(ACTION_NAMES),), dtype=np.float64, minimum=self._lo, maximum=self._hi,
-                                  name="\t".join(ACTION_NAMES))
+        return specs.BoundedArray(shape=(len(self.action_names),), dtype=np.float64, minimum=self._lo,
+                                  maximum=self._hi, name="\t".join(self.action_names))
 
     def _bind(self, physics) -> None:
         """Servos for a new model (before the aerodynamics add their armature), then the aerodynamics."""
         m = physics.model.ptr
         if self._model_address == m._address:
             return
-        self._servos = servos_for(m)
+        if self._servo_driven:
+            self._servos = servos_for(m)
+        else:
+            self._motors = np.array([m.actuator(f"motor_{side}").id for side in ("left", "right")])
         self._torso = m.body(TORSO).id
         self._model_address = m._address
 
     def _drive(self, physics) -> None:
-        drive(self._servos, physics.data.ptr, self.pattern(float(physics.data.time)))
+        d = physics.data.ptr
+        if self._servo_driven:
+            drive(self._servos, d, self.pattern(float(d.time)))
+        else:
+            d.ctrl[self._motors] = self.pattern(float(d.time))
 
     def initialize_episode(self, physics, random_state):
         self._bind(physics)
@@ -218,7 +229,8 @@ class HoverTask(composer.Task):
         n_hold = int(round(o.hold_beats / tr.command.frequency / m.opt.timestep))
         d.time = -n_hold * m.opt.timestep
         self.pattern.reset(tr.command, t0=d.time)
-        place_wings(m, d, self._servos, self.pattern(d.time))
+        if self._servo_driven:
+            place_wings(m, d, self._servos, self.pattern(d.time))
         self._hook.initialize_episode(physics, random_state)
 
         def step():
@@ -234,9 +246,9 @@ class HoverTask(composer.Task):
     def before_step(self, physics, action, random_state):
         a = np.asarray(action, dtype=float)
         if a.shape != self._lo.shape or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be {len(ACTION_NAMES)} finite numbers ({', '.join(ACTION_NAMES)}), "
+            raise ValueError(f"action must be {len(self.action_names)} finite numbers ({', '.join(self.action_names)}), "
                              f"got {action!r}")
-        cmd = WingbeatCommand.saturated(**dict(zip(ACTION_NAMES, a)))
+        cmd = self.command_type.saturated(**dict(zip(self.action_names, a)))
         self._previous = np.array(cmd.as_tuple())
         self.pattern.command(cmd)
 
@@ -271,11 +283,11 @@ class HoverTask(composer.Task):
         return 0.0 if self.should_terminate_episode(physics) else 1.0
 
 
-def hover_env(seed=0, *, variant: str = "actuated", options: TaskOptions | None = None,
+def hover_env(seed=0, *, variant: str = "robot", options: TaskOptions | None = None,
               config: AeroConfig | None = None, time_limit: float = 5.0, progress=None) -> composer.Environment:
     """A ready dm_env environment of :class:`HoverTask` with random seed ``seed``.
 
-    The hover trim is solved on first use (full simulations, ~10 s) and kept for the process.
+    The hover trim is solved on first use (full simulations, about 3 s) and kept in the trim cache (flapsim.hover.trim_cache).
     ``time_limit`` is the episode length, s.
     """
     from .sim import trim_for

@@ -26,7 +26,17 @@ def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | N
     ``randomize`` if given (see :func:`flapsim.hover.vehicle.randomize_robot`)."""
     key = (variant, config, randomize)
     if key not in _TRIMS:
-        _TRIMS[key] = trim_mod.solve(Hummingbird(variant, config=config, randomize=randomize), progress=progress)
+        from . import trim_cache
+
+        vehicle = Hummingbird(variant, config=config, randomize=randomize)
+        k = trim_cache.key(vehicle.model, config, {"solver": "newton", "beats": 2, "settle": 6, "tol_force": 2e-3})
+        tr = trim_cache.load(k, vehicle.command_type)
+        if tr is None:
+            tr = trim_mod.solve(vehicle, progress=progress)
+            trim_cache.store(k, tr)
+        elif progress:
+            progress(f"trim: from the cache ({trim_cache.cache_dir()})")
+        _TRIMS[key] = tr
     return _TRIMS[key]
 
 

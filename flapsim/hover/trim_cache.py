@@ -1,0 +1,99 @@
+"""The hover trim kept between runs: each run would otherwise spend 3-6 s trimming the same vehicle.
+
+A trim is stored as JSON under the user's cache directory, keyed by the SHA-256 of the compiled vehicle
+model (MuJoCo's binary MJB: every mass, joint, actuator and declaration, so a randomised robot is its own
+entry), of the aerodynamic configuration, of the trim's settings, of flapsim's version and of its source
+files (so an edited checkout never reads a trim of other code).  Where:
+``$FLAPSIM_CACHE_DIR`` if set (``off`` or empty: no cache), else ``$XDG_CACHE_HOME/flapsim``, else
+``~/.cache/flapsim``.  A file that cannot be read, or does not match the key, is ignored and replaced.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .. import __version__
+from .trim import Trim
+
+__all__ = ["cache_dir", "key", "load", "store"]
+
+
+def cache_dir() -> Path | None:
+    """The trim cache's folder, or None when caching is off."""
+    env = os.environ.get("FLAPSIM_CACHE_DIR")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "none") else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "flapsim"
+
+
+def key(model: mujoco.MjModel, config, settings: dict) -> str:
+    """The cache key of a trim of ``model`` with aerodynamic ``config`` and solver ``settings``."""
+    buf = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buf)
+    h = hashlib.sha256(buf.tobytes())
+    h.update(repr(config).encode())
+    h.update(json.dumps(settings, sort_keys=True).encode())
+    h.update(__version__.encode())
+    h.update(_source_digest().encode())  # a change of flapsim's code (same version) is a new key
+    return h.hexdigest()
+
+
+_SOURCE = None
+
+
+def _source_digest() -> str:
+    """SHA-256 of flapsim's own source files (computed once per process)."""
+    global _SOURCE
+    if _SOURCE is None:
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent.parent
+        for f in sorted(root.rglob("*.py")):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+        _SOURCE = h.hexdigest()
+    return _SOURCE
+
+
+def load(k: str, command_type) -> Trim | None:
+    """The cached trim of key ``k`` (its command a ``command_type``), or None."""
+    d = cache_dir()
+    if d is None:
+        return None
+    f = d / f"trim-{k[:32]}.json"
+    try:
+        data = json.loads(f.read_text())
+        if data.get("key") != k or data.get("command_type") != command_type.__name__:
+            return None
+        return Trim(command=command_type(**data["command"]), body_pitch=float(data["body_pitch"]),
+                    residual=np.array(data["residual"]), derivatives=np.array(data["derivatives"]),
+                    weight=float(data["weight"]), beats=int(data["beats"]), evaluations=int(data["evaluations"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def store(k: str, trim: Trim) -> Path | None:
+    """Write ``trim`` under key ``k`` (atomically); None when caching is off or the folder is not writable."""
+    d = cache_dir()
+    if d is None:
+        return None
+    data = {"key": k, "flapsim_version": __version__, "command_type": type(trim.command).__name__,
+            "command": dataclasses.asdict(trim.command), "body_pitch": trim.body_pitch,
+            "residual": trim.residual.tolist(), "derivatives": trim.derivatives.tolist(), "weight": trim.weight,
+            "beats": trim.beats, "evaluations": trim.evaluations}
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        f = d / f"trim-{k[:32]}.json"
+        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(data, indent=1))
+        os.replace(tmp, f)
+        return f
+    except OSError:
+        return None
