@@ -303,10 +303,6 @@ def cmd_hover(args) -> int:
         sc = dataclasses.replace(sc, controller_kind=args.controller)
     if args.variant is not None:
         sc = dataclasses.replace(sc, variant=args.variant)
-    if sc.controller_kind == "lqr" and sc.variant == "robot":
-        print(f"flapsim hover: LQR does not fly the robot yet; use --controller cascaded, or a scenario of an "
-              f"idealised variant (variant = \"actuated\" or \"passive\")", file=sys.stderr)
-        return 2
     from .coupling import NonFiniteForceError, SimulationDivergedError
     from .hover.trim import TrimError
 

@@ -116,14 +116,15 @@ def test_lqr_controller_stabilises_the_linear_model_and_rejects_bad_weights(mode
 
 
 @pytest.mark.slow
-def test_lqr_recovers_from_tilt_and_push_like_the_cascaded_controller():
+@pytest.mark.parametrize("variant", ["robot", "actuated"])
+def test_lqr_recovers_from_tilt_and_push_like_the_cascaded_controller(variant):
     import dataclasses
 
     from flapsim import scenario
     from flapsim.hover import sim
 
     for name in ("tilt", "push"):
-        sc = dataclasses.replace(scenario.load(name), controller_kind="lqr", variant="actuated")
+        sc = dataclasses.replace(scenario.load(name), controller_kind="lqr", variant=variant)
         s = sim.run(sc).summary
         assert s["controller"] == "LQRHover"
         assert s["position_max_m"] < 0.05 and s["settle_s"] < 1.5, (name, s)

@@ -63,12 +63,6 @@ def make_controller(scenario, mass: float, progress=None):
                            sc.open_loop_after_s)
     if sc.controller_kind == "lqr":
         from .linear import LQRHover, LQRWeights
-        from .vehicle import SERVO_VARIANTS
-
-        if sc.variant not in SERVO_VARIANTS:
-            raise ValueError(f"scenario {sc.name}: LQR does not fly the {sc.variant} vehicle yet (its design on the "
-                             f"robot's linear model tumbles in flight); use the cascaded controller, or an idealised "
-                             f"variant: {', '.join(SERVO_VARIANTS)}")
 
         return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights(**sc.lqr))
     return CascadedHover(HoverGains.for_variant(sc.variant, **sc.gains), mass=mass)
