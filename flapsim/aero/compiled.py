@@ -129,25 +129,37 @@ def _bin(bx, bg, L, m, n, g_out, x_out):
                 x_out[k, i] = lo + (k + 0.5) * (hi - lo) / m
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", fastmath={"reassoc", "contract", "nsz", "arcp"})
+def _induced_z(g, x, z, xa, za, d2):
+    """sum_j g_j (xa - x_j) / ((xa - x_j)^2 + (za - z_j)^2 + d2) over contiguous vortices (2 pi w_z)."""
+    s = 0.0
+    for j in range(g.shape[0]):
+        dx = xa - x[j]
+        dz = za - z[j]
+        s += g[j] * dx / (dx * dx + dz * dz + d2)
+    return s
+
+
 @_jit
-def _self_induced(wg, wxv, wzv, count, i, delta2, w_out):
+def _self_induced(wgt, wxt, wzv, count, i, delta2, w_out, G, X, Z):
     """SecondaryWake.self_induced_velocity for strip i: the |Gamma|-weighted mean vertical velocity (m/s) that
-    the held filaments induce at the vortices of each filament, written to w_out[:count]."""
-    M = wg.shape[1]
+    the held filaments induce at the vortices of each filament, written to w_out[:count].  The strip's
+    vortices are gathered into the contiguous scratch arrays G, X, Z (>= count * bins) first, so that the
+    sum over them vectorises."""
+    M = wgt.shape[2]
+    N = count * M
+    for q in range(count):
+        for p in range(M):
+            G[q * M + p] = wgt[q, i, p]
+            X[q * M + p] = wxt[q, i, p]
+            Z[q * M + p] = wzv[q, 0, i]
     for k in range(count):
         num = 0.0
         den = 0.0
         for j in range(M):
-            xa = wxv[k, j, i]
-            za = wzv[k, 0, i]
-            wz = 0.0
-            for q in range(count):
-                dz = za - wzv[q, 0, i]
-                c = dz * dz + delta2
-                for p in range(M):
-                    dx = xa - wxv[q, p, i]
-                    wz += wg[q, p, i] * dx / (dx * dx + c)
-            ag = abs(wg[k, j, i])
+            t = k * M + j
+            wz = _induced_z(G[:N], X[:N], Z[:N], X[t], Z[t], delta2)
+            ag = abs(G[t])
             num += ag * wz / TWO_PI
             den += ag
         w_out[k] = num / den if den > 0.0 else 0.0
@@ -186,8 +198,9 @@ def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_pr
     mode = int(cfg[CFG_DESCENT])
     if mode == DESCENT_SELF:
         w = np.empty((n, K))
+        G, X, Z = np.empty(K * wg.shape[1]), np.empty(K * wg.shape[1]), np.empty(K * wg.shape[1])
         for i in range(n):
-            _self_induced(wg, wxv, wzv, count, i, geo[6, i] * geo[6, i], w[i])
+            _self_induced(wgt, wxt, wzv, count, i, geo[6, i] * geo[6, i], w[i], G, X, Z)
         num = 0.0
         den = 0.0
         for k in range(count):
