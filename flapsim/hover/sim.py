@@ -29,7 +29,8 @@ def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | N
         from . import trim_cache
 
         vehicle = Hummingbird(variant, config=config, randomize=randomize)
-        k = trim_cache.key(vehicle.model, config, {"solver": "newton", "beats": 2, "settle": 6, "tol_force": 2e-3})
+        k = trim_cache.key(vehicle.model, config, {"solver": "newton", "beats": 2, "settle": 6,
+                                                   "tol_force": trim_mod.trim_tolerance(vehicle)})
         tr = trim_cache.load(k, vehicle.command_type)
         if tr is None:
             tr = trim_mod.solve(vehicle, progress=progress)

@@ -193,8 +193,19 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
     return cmd, float(x[2]), wrench, evals
 
 
+#: Relative force tolerance of the trim, per command type.  The robot's per-wingbeat lift wanders by about
+#: 1 % from beat to beat (its free pitch hinge meets its stops every half-beat), so a two-wingbeat mean is
+#: known to about 0.5 %: its trim stops there; the servo vehicles' repeat, and their trim goes to 0.2 %.
+TRIM_TOLERANCE = {"VoltageCommand": 5e-3, "WingbeatCommand": 2e-3}
+
+
+def trim_tolerance(vehicle) -> float:
+    """The relative force tolerance of ``vehicle``'s trim (see :data:`TRIM_TOLERANCE`)."""
+    return TRIM_TOLERANCE.get(vehicle.command_type.__name__, 2e-3)
+
+
 def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: int = 2, settle: int = 6,
-          tol_force: float = 2e-3, max_iter: int = 8, progress=None) -> Trim:
+          tol_force: float | None = None, max_iter: int = 8, progress=None) -> Trim:
     """Trim ``vehicle`` for hover (see the module docstring).
 
     ``settle`` wingbeats with the body held precede every evaluation (6: the
@@ -206,6 +217,8 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
     the force residuals (of the weight); the moment tolerance is that times
     the weight times 1 cm.
     """
+    if tol_force is None:
+        tol_force = trim_tolerance(vehicle)
     if start is None:
         start = WingbeatCommand(amplitude=1.0) if vehicle.command_type is WingbeatCommand else \
             vehicle.command_type(amplitude=9.0)
