@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from .wingbeat import CommandMixin
+
 __all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SUPPLY_V", "FREQUENCY_HZ", "waveform", "VoltageDrive"]
 
 #: The motors' supply limit, V (Flappy clips each motor's voltage to +-18 V).
@@ -33,7 +35,7 @@ VOLTAGE_LIMITS = {
 
 
 @dataclasses.dataclass(frozen=True)
-class VoltageCommand:
+class VoltageCommand(CommandMixin):
     """The robot's four control inputs (see :data:`VOLTAGE_LIMITS` for ranges and units)."""
 
     amplitude: float = 10.0
@@ -70,15 +72,6 @@ class VoltageCommand:
         """The drive frequency, Hz (fixed: the robot's resonance)."""
         return FREQUENCY_HZ
 
-    def changed(self, **deltas) -> "VoltageCommand":
-        """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
-        vals = dataclasses.asdict(self)
-        for name, d in deltas.items():
-            vals[name] = vals[name] + float(d)
-        return VoltageCommand.saturated(**vals)
-
-    def as_tuple(self) -> tuple:
-        return tuple(getattr(self, n) for n in VOLTAGE_LIMITS)
 
 
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:

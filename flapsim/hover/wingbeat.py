@@ -43,8 +43,25 @@ LIMITS = {
 }
 
 
+class CommandMixin:
+    """What every command type shares: adding deltas through its own saturation, and its inputs in order.
+
+    A command type is a frozen dataclass with class attributes ``LIMITS`` (input -> (low, high)), ``UNITS``,
+    ``FD_STEPS``, ``TRIM_STEPS``, ``TRIM_MAX_STEP`` and a ``saturated(**values)`` constructor."""
+
+    def changed(self, **deltas):
+        """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
+        vals = dataclasses.asdict(self)
+        for name, d in deltas.items():
+            vals[name] = vals[name] + float(d)
+        return type(self).saturated(**vals)
+
+    def as_tuple(self) -> tuple:
+        return tuple(getattr(self, n) for n in type(self).LIMITS)
+
+
 @dataclasses.dataclass(frozen=True)
-class WingbeatCommand:
+class WingbeatCommand(CommandMixin):
     """The control inputs; see the module docstring.  Every value is checked against :data:`LIMITS`."""
 
     amplitude: float = 1.2
@@ -85,15 +102,6 @@ class WingbeatCommand:
             vals["amplitude"] -= excess + 1e-9
         return WingbeatCommand(**vals)
 
-    def changed(self, **deltas) -> "WingbeatCommand":
-        """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
-        vals = dataclasses.asdict(self)
-        for name, d in deltas.items():
-            vals[name] = vals[name] + float(d)
-        return WingbeatCommand.saturated(**vals)
-
-    def as_tuple(self) -> tuple:
-        return tuple(getattr(self, n) for n in LIMITS)
 
 
 def _ramp(p: float):
