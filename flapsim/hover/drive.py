@@ -44,10 +44,7 @@ class VoltageCommand(CommandMixin):
     split_cycle: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, (lo, hi) in VOLTAGE_LIMITS.items():
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"voltage command {name} must lie in [{lo}, {hi}], got {v!r}")
+        self._check_limits("voltage command")
 
     @staticmethod
     def saturated(**values) -> "VoltageCommand":
@@ -108,10 +105,6 @@ class VoltageDrive:
 
     def command(self, cmd: VoltageCommand) -> None:
         self._cmd = cmd
-
-    @property
-    def current(self) -> VoltageCommand:
-        return self._cmd
 
     def __call__(self, t: float) -> tuple[float, float]:
         self._t = float(t)

@@ -49,6 +49,13 @@ class CommandMixin:
     A command type is a frozen dataclass with class attributes ``LIMITS`` (input -> (low, high)), ``UNITS``,
     ``FD_STEPS``, ``TRIM_STEPS``, ``TRIM_MAX_STEP`` and a ``saturated(**values)`` constructor."""
 
+    def _check_limits(self, what: str) -> None:
+        """Raise ValueError naming the first input outside its range (``what``: "wingbeat", "voltage command")."""
+        for name, (lo, hi) in type(self).LIMITS.items():
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{what} {name} must lie in [{lo}, {hi}], got {v!r}")
+
     def changed(self, **deltas):
         """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
         vals = dataclasses.asdict(self)
@@ -81,10 +88,7 @@ class WingbeatCommand(CommandMixin):
     TRIM_MAX_STEP = 0.2
 
     def __post_init__(self) -> None:
-        for name, (lo, hi) in LIMITS.items():
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"wingbeat {name} must lie in [{lo}, {hi}], got {v!r}")
+        self._check_limits("wingbeat")
         if self.amplitude + abs(self.differential) / 2 + abs(self.bias) > 1.63:
             raise ValueError("wingbeat amplitude + |differential|/2 + |bias| exceeds the stroke limit 1.63 rad")
 
