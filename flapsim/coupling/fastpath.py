@@ -145,6 +145,8 @@ SLOTS = ("cfg", "geo", "A_w", "b_w", "A_k", "b_k", "p_body", "E_body", "up", "e_
          "s", "speed_prev", "gamma_prev",
          "wg", "wxv", "wzv", "wgt", "wxt", "meta", "bx", "bg", "bz", "uN_prev", "bd_prev",
          "kin", "P", "vec", "ang", "wrench", "out", "total", "w_N")
+#: The slots that geometry and options fix (the leading ones of SLOTS); the rest change every step.
+CONST_SLOTS = SLOTS[:10]
 _HEAD = ("n", "kw", "kk", "K", "M", "cap", "body", "root", "up_body")
 _NH = len(_HEAD)
 (_CFG, _GEO, _AW, _BW, _AK, _BK, _PBODY, _EBODY, _UP, _EREF, _SC, _HIST, _WAGX, _WAGU, _KUSX, _KUSU,
@@ -169,31 +171,46 @@ def _owners(w):
 
 
 class Arena:
-    """Every array of the compiled wings of one session as views into one buffer, and the call that steps them.
+    """Every array of the compiled wings of one session as views into two buffers, and the call that steps them.
 
-    Building it moves the arrays (same values) into the buffer and rebinds the owners' attributes to the
-    views, so the numpy code and the user see the very arrays the kernel writes.
+    ``constants`` holds what the wings' geometry and options fix (slots :data:`CONST_SLOTS`); ``state``
+    everything a step changes (the wake, the indicial states, the previous-step values and the outputs).  The
+    native engine (:mod:`flapsim.coupling.native`) keeps the first in the MuJoCo model and the second in
+    each MjData, and calls the same :func:`session_step`.  Building an arena moves the arrays (same values)
+    into the buffers and rebinds the owners' attributes to the views, so the numpy code and the user see the
+    very arrays the kernel writes.
     """
 
     def __init__(self, wings, status=None):
         owners = [_owners(w) for w in wings]
         sizes = [[int(np.asarray(getattr(obj, attr)).size) for obj, attr in row] for row in owners]
-        total = sum(sum(r) for r in sizes)
-        self.buffer = np.zeros(max(total, 1))
+        nc = len(CONST_SLOTS)
+        self.constants = np.zeros(max(sum(sum(r[:nc]) for r in sizes), 1))
+        self.state = np.zeros(max(sum(sum(r[nc:]) for r in sizes), 1))
         self.layout = np.zeros((len(wings), _NH + len(SLOTS)), dtype=np.int64)
-        pos = 0
+        pos = [0, 0]
         for k, (w, row, sz) in enumerate(zip(wings, owners, sizes)):
             wk = w.state.wake
             self.layout[k, :_NH] = (w.decl.wing.n_strips, w.state.wagner.x.shape[1], w.state.kussner.x.shape[1],
                                     wk.gamma.shape[0], wk.gamma.shape[1], wk._bx.shape[0], w.body, w.root, w.up_body)
             for j, ((obj, attr), size) in enumerate(zip(row, sz)):
+                which = 0 if j < nc else 1
+                buf = self.constants if which == 0 else self.state
                 old = np.ascontiguousarray(getattr(obj, attr), dtype=np.float64)
-                view = self.buffer[pos:pos + size].reshape(old.shape)
+                view = buf[pos[which]:pos[which] + size].reshape(old.shape)
                 view[...] = old
                 setattr(obj, attr, view)
-                self.layout[k, _NH + j] = pos
-                pos += size
+                self.layout[k, _NH + j] = pos[which]
+                pos[which] += size
         self.status = np.zeros(len(wings), dtype=np.int64) if status is None else status
+
+    def reset_positions(self):
+        """Offsets into ``state`` of each wing's ``theta_min`` and ``theta_max`` scalars, whose reset values are
+        +inf and -inf (every other state value resets to 0)."""
+        from ..aero.model import _SCALARS
+
+        i_min, i_max = _SCALARS.index("theta_min"), _SCALARS.index("theta_max")
+        return [(int(L[_NH + _SC]) + i_min, int(L[_NH + _SC]) + i_max) for L in self.layout]
 
     def step(self, xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs, stab_inertia,
              stab_torque, have_prev, wind, dt) -> int:
@@ -202,7 +219,8 @@ class Arena:
         Also the added-mass stabiliser's cancelling torque: ``stab_torque = stab_inertia * qacc[stab_dofs]``
         (0 without a previous step), written to ``qfrc_applied[stab_dofs]`` (see session.Aerodynamics)."""
         return session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs,
-                            stab_inertia, stab_torque, have_prev, wind, dt, self.buffer, self.layout, self.status)
+                            stab_inertia, stab_torque, have_prev, wind, dt, self.constants, self.state, self.layout,
+                            self.status)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -212,9 +230,10 @@ def _v(buf, o, size):
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_applied, stab_dofs, stab_inertia,
-                 stab_torque, have_prev, wind, dt, buf, layout, status):
+                 stab_torque, have_prev, wind, dt, cbuf, buf, layout, status):
     """:func:`wing_step` for every wing of an :class:`Arena`, each wrench written to its body's xfrc_applied row;
-    returns the OR of the wings' status bits.  Writes the stabiliser's torque first (from last step's qacc)."""
+    returns the OR of the wings' status bits.  Writes the stabiliser's torque first (from last step's qacc).
+    ``cbuf`` holds the constant slots (:data:`CONST_SLOTS`), ``buf`` the state slots (see :class:`Arena`)."""
     for j in range(stab_dofs.shape[0]):
         stab_torque[j] = stab_inertia[j] * qacc[stab_dofs[j]] if have_prev else 0.0
         qfrc_applied[stab_dofs[j]] = stab_torque[j]
@@ -226,10 +245,10 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_
         kin = _v(buf, o[_KIN], 6 * n).reshape((6, n))
         status[k] = wing_step(
             xpos, xmat, cvel, subtree_com, xipos, L[6], L[7], L[8], wind, dt,
-            _v(buf, o[_PBODY], n * 3).reshape((n, 3)), _v(buf, o[_EBODY], 9).reshape((3, 3)), _v(buf, o[_UP], 3),
-            _v(buf, o[_EREF], 3), _v(buf, o[_UNPREV], n), _v(buf, o[_BDPREV], n),
-            _v(buf, o[_CFG], o[_GEO] - o[_CFG]), _v(buf, o[_GEO], 8 * n).reshape((8, n)),
-            _v(buf, o[_AW], kw), _v(buf, o[_BW], kw), _v(buf, o[_AK], kk), _v(buf, o[_BK], kk),
+            _v(cbuf, o[_PBODY], n * 3).reshape((n, 3)), _v(cbuf, o[_EBODY], 9).reshape((3, 3)), _v(cbuf, o[_UP], 3),
+            _v(cbuf, o[_EREF], 3), _v(buf, o[_UNPREV], n), _v(buf, o[_BDPREV], n),
+            _v(cbuf, o[_CFG], o[_GEO] - o[_CFG]), _v(cbuf, o[_GEO], 8 * n).reshape((8, n)),
+            _v(cbuf, o[_AW], kw), _v(cbuf, o[_BW], kw), _v(cbuf, o[_AK], kk), _v(cbuf, o[_BK], kk),
             _v(buf, o[_SC], o[_HIST] - o[_SC]), _v(buf, o[_HIST], 10).reshape((2, 5)),
             _v(buf, o[_WAGX], n * kw).reshape((n, kw)), _v(buf, o[_WAGU], n),
             _v(buf, o[_KUSX], n * kk).reshape((n, kk)), _v(buf, o[_KUSU], n),

@@ -1,0 +1,553 @@
+"""The native step: flapsim's aerodynamics and a vehicle's drive as a MuJoCo engine plugin, no Python per step.
+
+MuJoCo calls a plugin's ``compute`` inside every ``mj_forward`` (here in ``mj_passive``, after the positions
+and velocities, before the actuators and accelerations) and its ``advance`` once per accepted step, after
+the integration.  flapsim registers one plugin, ``flapsim.aero``, whose callbacks are numba ``cfunc``s
+(native code; MuJoCo calls them with no Python and no GIL):
+
+* ``compute``: the first call of a step runs :func:`flapsim.coupling.fastpath.session_step` (every wing's
+  kinematics, loads and wrench into ``xfrc_applied``; the added-mass stabiliser's torque from
+  ``qacc_warmstart`` into ``qfrc_applied``) and the drive (the robot's voltage waveform into ``ctrl``),
+  then marks the step done.  Further calls in the same step (RK4's three stages, an extra ``mj_forward``)
+  change nothing: the wrench, torque and controls are already written.
+* ``advance``: clears the mark, so the next step computes again.  So the wake advances exactly once per
+  accepted step under Euler, implicit, implicitfast and RK4.
+* ``reset`` (from ``mj_resetData``, also on MuJoCo's auto-reset after a divergence): the initial state.
+
+Where things live:
+
+* The constants (geometry, options, the layout) are a custom numeric field of the model,
+  ``flapsim.native`` (:data:`NUMERIC`): they travel with the model (``mj_copyModel``, MJB files).
+* Everything a step changes (wake, indicial states, previous-step values, outputs, the command slot, the
+  error flags) is the plugin's state, ``mjData.plugin_state``: each MjData owns its own, so one model flies
+  many MjData at once, in threads; ``mj_copyData`` and ``mj_getState``/``mj_setState`` with
+  ``mjSTATE_PLUGIN`` (part of ``mjSTATE_FULLPHYSICS``) copy it, and ``mujoco.rollout`` carries it.
+
+Build a model with :func:`prepare` (adds the plugin instance and the numeric to a spec), then bind it with
+:class:`NativeAerodynamics`, which fills the numeric.  The numpy/numba path of
+:class:`flapsim.coupling.Aerodynamics` stays the reference (tested equal).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import threading
+
+import mujoco
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+from . import fastpath
+from .mjlayout import LayoutError, offsets
+
+__all__ = ["PLUGIN", "NUMERIC", "available", "prepare", "NativeAerodynamics", "NativeUnavailable", "S"]
+
+PLUGIN = "flapsim.aero"
+NUMERIC = "flapsim.native"
+MAGIC = 7.31105e15  # first value of the numeric: marks it as flapsim's
+VERSION = 1.0
+
+#: Slots of the state header (plugin_state), then the stabiliser's torque, then the wings' state buffer.
+S = {name: i for i, name in enumerate((
+    "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t",
+    "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0",
+    "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
+    "lift_impulse", "work", "accum_t",
+))}
+NS = 32  # header size
+#: Error bits in S["error"] (the first failure's bits; its time in S["error_t"]).
+ERR_KINEMATICS, ERR_LOADS = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+DRIVE_NONE, DRIVE_VOLTAGE = 0.0, 1.0
+
+# the constants numeric: a header, then the layout table, stabiliser dofs and inertias, motor ids, constants
+C = {name: i for i, name in enumerate((
+    "magic", "version", "nstate", "ready", "nwings", "nbody", "nv", "nu", "nstab", "rows", "cols",
+    "off_layout", "off_stab_dofs", "off_stab_inertia", "off_motors", "nmotors", "off_const", "nconst",
+    "off_state", "nwstate", "off_reset", "nreset", "supply",
+))}
+NC = 32
+# the slots as module constants (numba reads those, not dicts): C_MAGIC, C_NSTATE, ...
+globals().update({"C_" + _k.upper(): _v for _k, _v in C.items()})
+
+
+class NativeUnavailable(RuntimeError):
+    """The native step cannot run here (the reason says why); the Python step still can."""
+
+
+# ---- raw memory access from numba -------------------------------------------------------------------------
+
+def _ptr_intrinsic(nbtype):
+    @intrinsic
+    def ptr(typingctx, addr):
+        sig = types.CPointer(nbtype)(types.intp)
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(nbtype)))
+
+        return sig, codegen
+
+    return ptr
+
+
+_f64p, _i64p, _i32p = _ptr_intrinsic(types.float64), _ptr_intrinsic(types.int64), _ptr_intrinsic(types.int32)
+_u8p = _ptr_intrinsic(types.uint8)
+
+
+@numba.njit(inline="always")
+def _load_ptr(addr):
+    return numba.carray(_i64p(addr), 1)[0]
+
+
+@numba.njit(inline="always")
+def _f64(addr, n):
+    return numba.carray(_f64p(addr), n)
+
+
+# ---- the callbacks --------------------------------------------------------------------------------------
+
+_lock = threading.Lock()
+_registered = {}
+
+
+def _build():
+    off = offsets()
+    D, M, MS = off["data"], off["model"], off["model_size"]
+    D_TIME, D_QACCW, D_PS, D_CTRL, D_QFRC, D_XFRC = (D[k] for k in ("time", "qacc_warmstart", "plugin_state", "ctrl",
+                                                                  "qfrc_applied", "xfrc_applied"))
+    D_XPOS, D_XMAT, D_XIPOS, D_SCOM, D_CVEL = (D[k] for k in ("xpos", "xmat", "xipos", "subtree_com", "cvel"))
+    M_NNUM, M_NUMADR, M_NUMDATA, M_PSADR, M_H = (MS["nnumeric"], M["numeric_adr"], M["numeric_data"],
+                                                 M["plugin_stateadr"], M["timestep"])
+    NH, MAGIC_, NS_ = NC, MAGIC, NS
+    P_PENDING, P_HAVE, P_TPREV, P_STATUS, P_STEPS, P_ERR, P_ERRT = (S[k] for k in (
+        "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t"))
+    P_DRIVE, P_AMP, P_DIFF, P_BIAS, P_SPLIT, P_FREQ, P_T0 = (S[k] for k in (
+        "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0"))
+    P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
+    P_LIFT, P_WORK, P_ACCT = S["lift_impulse"], S["work"], S["accum_t"]
+    BADK, BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+
+    @numba.njit(nogil=True)
+    def constants_addr(m):
+        """Address of flapsim's numeric in the model (0 if none)."""
+        nnum = numba.carray(_i64p(m + M_NNUM), 1)[0]
+        if nnum <= 0:
+            return 0
+        adr = numba.carray(_i32p(_load_ptr(m + M_NUMADR)), nnum)
+        data = _load_ptr(m + M_NUMDATA)
+        for k in range(nnum):
+            a = data + 8 * adr[k]
+            head = _f64(a, 2)
+            if head[0] == MAGIC_:
+                return a
+        return 0
+
+    M_ATTR, M_ATTRADR = M["plugin_attr"], M["plugin_attradr"]
+
+    @numba.cfunc(types.int32(types.intp, types.int32))
+    def nstate(m, instance):
+        """The instance's attribute ``nstate`` (decimal): MuJoCo asks while compiling, before the numeric is in."""
+        adr = numba.carray(_i32p(_load_ptr(m + M_ATTRADR)), instance + 1)[instance]
+        text = _load_ptr(m + M_ATTR) + adr
+        n = 0
+        for i in range(12):
+            ch = numba.carray(_u8p(text + i), 1)[0]
+            if ch < 48 or ch > 57:
+                break
+            n = 10 * n + (ch - 48)
+        return n
+
+    @numba.cfunc(types.int32(types.intp, types.intp, types.int32))
+    def init(m, d, instance):
+        return 0
+
+    @numba.njit(nogil=True)
+    def reset_wings(c, st):
+        """The stabiliser's torque and every wing's state to their initial values (the header kept)."""
+        so, n = int(c[C_OFF_STATE]), int(c[C_NWSTATE])
+        for i in range(NS_, so + n):
+            st[i] = 0.0
+        ro, nr = int(c[C_OFF_RESET]), int(c[C_NRESET])
+        for j in range(nr):  # theta_min = +inf, theta_max = -inf of each wing
+            st[so + int(c[ro + 2 * j])] = math.inf
+            st[so + int(c[ro + 2 * j + 1])] = -math.inf
+
+    @numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32))
+    def reset(m, state, data, instance):
+        """mj_resetData: everything to zero (no drive, no wind), the wings to their initial state."""
+        a = constants_addr(m)
+        if a == 0 or state == 0:
+            return
+        c = _f64(a, NH)
+        if c[C_READY] == 0.0:
+            return
+        c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
+        st = _f64(state, int(c[C_NSTATE]))
+        for i in range(NS_):
+            st[i] = 0.0
+        reset_wings(c, st)
+
+    @numba.njit(nogil=True, error_model="numpy")
+    def waveform(amp, split, bias, f, tp, supply):
+        sigma = split
+        T = 1.0 / f
+        if tp < sigma * T:
+            u = amp * math.cos(math.pi * f * tp / sigma)
+        else:
+            u = amp * math.cos((2.0 * math.pi * f * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
+        return min(max(u + bias, -supply), supply)
+
+    @numba.njit(nogil=True, error_model="numpy")
+    def step(m, d, instance):
+        a = constants_addr(m)
+        if a == 0:
+            return
+        c = _f64(a, NH)
+        if c[C_READY] == 0.0:
+            return  # prepared but not bound yet: apply nothing
+        c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
+        psadr = numba.carray(_i32p(_load_ptr(m + M_PSADR)), instance + 1)[instance]
+        st = _f64(_load_ptr(d + D_PS) + 8 * psadr, int(c[C_NSTATE]))
+        if st[P_PENDING] != 0.0:
+            return  # this step's loads and controls are written
+        t = numba.carray(_f64p(d + D_TIME), 1)[0]
+        h = numba.carray(_f64p(m + M_H), 1)[0]
+        have = st[P_HAVE] != 0.0
+        if have and t < st[P_TPREV] - (1e-9 * h + 1e-12 * abs(t)):
+            have = False  # time went back without the plugin state (a user's restore): start afresh
+        if not have:  # the first step: from the initial state, whenever (and whether) the reset ran
+            reset_wings(c, st)
+            for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK, P_ACCT):
+                st[k] = 0.0
+        nbody, nv = int(c[C_NBODY]), int(c[C_NV])
+        dt = t - st[P_TPREV] if have else 0.0
+        # the drive: the robot's voltage waveform (drive.waveform), held over the step
+        if st[P_DRIVE] == DRIVE_VOLTAGE:
+            nu = int(c[C_NU])
+            ctrl = _f64(_load_ptr(d + D_CTRL), nu)
+            mo = int(c[C_OFF_MOTORS])
+            f = st[P_FREQ]
+            T = 1.0 / f
+            tp = (t - st[P_T0]) % T
+            A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
+            ctrl[int(c[mo])] = waveform(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
+            ctrl[int(c[mo + 1])] = waveform(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
+        # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
+        wind = np.empty(3)
+        g0, gd = st[P_GT0], st[P_GDUR]
+        up = 0.0
+        if gd > 0.0 and g0 < t < g0 + gd:
+            edge = min(0.1, gd / 4.0)
+            up = min(1.0, (t - g0) / edge, (g0 + gd - t) / edge)
+            up = 0.5 - 0.5 * math.cos(math.pi * up)
+        for k in range(3):
+            wind[k] = st[P_WIND + k] + (st[P_GUST + k] * up if up != 0.0 else 0.0)
+        xpos = _f64(_load_ptr(d + D_XPOS), 3 * nbody).reshape((nbody, 3))
+        xmat = _f64(_load_ptr(d + D_XMAT), 9 * nbody).reshape((nbody, 9))
+        cvel = _f64(_load_ptr(d + D_CVEL), 6 * nbody).reshape((nbody, 6))
+        scom = _f64(_load_ptr(d + D_SCOM), 3 * nbody).reshape((nbody, 3))
+        xipos = _f64(_load_ptr(d + D_XIPOS), 3 * nbody).reshape((nbody, 3))
+        xfrc = _f64(_load_ptr(d + D_XFRC), 6 * nbody).reshape((nbody, 6))
+        qaccw = _f64(_load_ptr(d + D_QACCW), nv)
+        qfrc = _f64(_load_ptr(d + D_QFRC), nv)
+        nstab = int(c[C_NSTAB])
+        sd = c[int(c[C_OFF_STAB_DOFS]):int(c[C_OFF_STAB_DOFS]) + nstab]
+        stab_dofs = np.empty(nstab, dtype=np.int64)
+        for j in range(nstab):
+            stab_dofs[j] = int(sd[j])
+        stab_inertia = c[int(c[C_OFF_STAB_INERTIA]):int(c[C_OFF_STAB_INERTIA]) + nstab]
+        stab_torque = st[NS_:NS_ + nstab]
+        nw, rows, cols = int(c[C_NWINGS]), int(c[C_ROWS]), int(c[C_COLS])
+        lo = int(c[C_OFF_LAYOUT])
+        layout = np.empty((rows, cols), dtype=np.int64)
+        for r in range(rows):
+            for q in range(cols):
+                layout[r, q] = int(c[lo + r * cols + q])
+        status = np.zeros(nw, dtype=np.int64)
+        co, so = int(c[C_OFF_CONST]), int(c[C_OFF_STATE])
+        cbuf = c[co:]
+        sbuf = st[so:so + int(c[C_NWSTATE])]
+        bits = fastpath.session_step(xpos, xmat, cvel, scom, xipos, xfrc, qaccw, qfrc, stab_dofs, stab_inertia,
+                                     stab_torque, have, wind, dt, cbuf, sbuf, layout, status)
+        # what the runner reads between native stretches: vertical aerodynamic impulse and work on the wings
+        lift = 0.0
+        work = 0.0
+        for k in range(nw):
+            b = layout[k, 6]
+            root = layout[k, 7]
+            lift += xfrc[b, 2]
+            wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+            rx, ry, rz = xipos[b, 0] - scom[root, 0], xipos[b, 1] - scom[root, 1], xipos[b, 2] - scom[root, 2]
+            vx = cvel[b, 3] + wy * rz - wz * ry
+            vy = cvel[b, 4] + wz * rx - wx * rz
+            vz = cvel[b, 5] + wx * ry - wy * rx
+            work += (xfrc[b, 0] * vx + xfrc[b, 1] * vy + xfrc[b, 2] * vz
+                     + xfrc[b, 3] * wx + xfrc[b, 4] * wy + xfrc[b, 5] * wz) * h
+        st[P_LIFT] += lift * h
+        st[P_WORK] += work
+        st[P_ACCT] += h
+        if (bits & (BADK | BADL)) != 0 and st[P_ERR] == 0.0:
+            st[P_ERR] = float(bits & (BADK | BADL))
+            st[P_ERRT] = t
+        st[P_STATUS] = float(int(st[P_STATUS]) | bits)
+        st[P_STEPS] += 1.0
+        st[P_TPREV] = t
+        st[P_HAVE] = 1.0
+        st[P_PENDING] = 1.0
+
+    @numba.cfunc(types.void(types.intp, types.intp, types.int32, types.int32))
+    def compute(m, d, instance, capability):
+        step(m, d, instance)
+
+    @numba.cfunc(types.void(types.intp, types.intp, types.int32))
+    def advance(m, d, instance):
+        a = constants_addr(m)
+        if a == 0:
+            return
+        c = _f64(a, NH)
+        psadr = numba.carray(_i32p(_load_ptr(m + M_PSADR)), instance + 1)[instance]
+        st = _f64(_load_ptr(d + D_PS) + 8 * psadr, int(c[C_NSTATE]))
+        st[P_PENDING] = 0.0
+
+    return {"nstate": nstate, "init": init, "reset": reset, "compute": compute, "advance": advance}
+
+
+class _mjpPlugin(ctypes.Structure):
+    """mjpPlugin of mjplugin.h (MuJoCo 4): the name, attributes, capabilities and callbacks."""
+
+    _fields_ = ([("name", ctypes.c_char_p), ("nattribute", ctypes.c_int),
+                 ("attributes", ctypes.POINTER(ctypes.c_char_p)), ("capabilityflags", ctypes.c_int),
+                 ("needstage", ctypes.c_int)]
+                + [(n, ctypes.c_void_p) for n in (
+                    "nstate", "nsensordata", "init", "destroy", "copy", "reset", "compute", "advance", "visualize",
+                    "actuator_act_dot", "sdf_distance", "sdf_gradient", "sdf_staticdistance", "sdf_attribute",
+                    "sdf_aabb")])
+
+
+def _library():
+    lib_dir = os.path.dirname(mujoco.__file__)
+    names = [n for n in os.listdir(lib_dir) if n.startswith("libmujoco.so") or n.startswith("libmujoco.")]
+    if not names:
+        raise NativeUnavailable("MuJoCo's shared library was not found beside the mujoco package")
+    return ctypes.CDLL(os.path.join(lib_dir, sorted(names)[0]))
+
+
+def register() -> None:
+    """Register the ``flapsim.aero`` plugin with MuJoCo (once per process; compiles the callbacks on first use)."""
+    with _lock:
+        if _registered:
+            return
+        try:
+            fns = _build()
+        except LayoutError as e:
+            raise NativeUnavailable(str(e)) from None
+        lib = _library()
+        existing = lib.mjp_getPlugin
+        existing.restype = ctypes.c_void_p
+        existing.argtypes = [ctypes.c_char_p, ctypes.c_void_p]
+        if existing(PLUGIN.encode(), None):
+            raise NativeUnavailable(f"another '{PLUGIN}' plugin is already registered in this process")
+        plug = _mjpPlugin()
+        lib.mjp_defaultPlugin(ctypes.byref(plug))
+        plug.name = PLUGIN.encode()
+        plug.capabilityflags = int(mujoco.mjtPluginCapabilityBit.mjPLUGIN_PASSIVE)
+        attrs = (ctypes.c_char_p * 1)(b"nstate")
+        plug.nattribute, plug.attributes = 1, ctypes.cast(attrs, ctypes.POINTER(ctypes.c_char_p))
+        for name, f in fns.items():
+            setattr(plug, name, f.address)
+        lib.mjp_registerPlugin.argtypes = [ctypes.c_void_p]
+        slot = lib.mjp_registerPlugin(ctypes.byref(plug))
+        if slot < 0:
+            raise NativeUnavailable("MuJoCo refused to register the flapsim.aero plugin")
+        _registered.update(fns=fns, plugin=plug, attributes=attrs, slot=slot)  # kept alive: MuJoCo holds their addresses
+
+
+def available() -> bool:
+    """Whether the native step can run in this process (registers the plugin)."""
+    try:
+        register()
+    except NativeUnavailable:
+        return False
+    return True
+
+
+def prepare(spec: mujoco.MjSpec, sizes: dict) -> None:
+    """Add the plugin instance and the constants numeric (zeros until bound) to ``spec``, in place.
+
+    ``sizes``: ``{"nconst": total numeric length, "nstate": plugin state length}`` (from :func:`sizes_for`).
+    """
+    register()
+    head = np.zeros(sizes["nconst"])
+    head[C["magic"]], head[C["version"]], head[C["nstate"]] = MAGIC, VERSION, sizes["nstate"]
+    spec.add_numeric(name=NUMERIC, data=head.tolist())
+    spec.add_plugin(name="flapsim_aero", plugin_name=PLUGIN, active=True)
+
+
+def _pack(aero, model) -> tuple[np.ndarray, int]:
+    """The constants numeric of a bound :class:`flapsim.coupling.Aerodynamics` (compiled backend), and the
+    plugin state length."""
+    arena = aero._arena
+    rows, cols = arena.layout.shape
+    nstab = len(aero._stab_dofs)
+    motors = [model.actuator(n).id for n in ("motor_left", "motor_right")
+              if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) >= 0]
+    resets = [v for pair in arena.reset_positions() for v in pair]
+    parts = [("layout", arena.layout.ravel().astype(float)), ("stab_dofs", np.asarray(aero._stab_dofs, float)),
+             ("stab_inertia", np.asarray(aero._stab_inertia, float)), ("motors", np.asarray(motors, float)),
+             ("reset", np.asarray(resets, float))]
+    head = np.zeros(NC)
+    pos = NC
+    body = []
+    for name, arr in parts:
+        head[C["off_" + name]] = pos
+        body.append(arr)
+        pos += arr.size
+    head[C["off_const"]] = pos
+    head[C["nconst"]] = arena.constants.size
+    body.append(arena.constants)
+    nstate = NS + nstab + arena.state.size
+    head[C["magic"]], head[C["version"]], head[C["nstate"]], head[C["ready"]] = MAGIC, VERSION, nstate, 1.0
+    head[C["nwings"]], head[C["nbody"]], head[C["nv"]], head[C["nu"]] = len(aero.wings), model.nbody, model.nv, model.nu
+    head[C["nstab"]], head[C["rows"]], head[C["cols"]] = nstab, rows, cols
+    head[C["nmotors"]], head[C["nreset"]] = len(motors), len(resets) // 2
+    head[C["off_state"]], head[C["nwstate"]] = NS + nstab, arena.state.size
+    from ..hover.drive import SUPPLY_V
+
+    head[C["supply"]] = SUPPLY_V
+    return np.concatenate([head] + body), nstate
+
+
+def compile_model(spec: mujoco.MjSpec, *, config=None, stabilise_added_mass: bool = True) -> mujoco.MjModel:
+    """Compile ``spec`` with the native step built in (the spec gains the plugin instance and the numeric).
+
+    Bind the result with :class:`NativeAerodynamics` (same ``config``) before flying it; until then the
+    plugin applies nothing.  The model may be edited in between (masses, springs: a randomised robot), but
+    not its wings' declarations.
+    """
+    from .session import Aerodynamics
+
+    register()
+    plain = spec.compile()
+    const, nstate = _pack(Aerodynamics(plain, config=config, backend="compiled",
+                                       stabilise_added_mass=stabilise_added_mass), plain)
+    head = np.zeros(const.size)
+    head[C["magic"]], head[C["version"]], head[C["nstate"]] = MAGIC, VERSION, nstate
+    spec.add_numeric(name=NUMERIC, data=head.tolist())
+    spec.activate_plugin(PLUGIN)
+    instance = spec.add_plugin(name="flapsim_aero", plugin_name=PLUGIN, active=True)
+    instance.config = {"nstate": str(int(nstate))}
+    return spec.compile()
+
+
+class NativeAerodynamics:
+    """The native step bound to a model from :func:`compile_model`: fills its constants, and reads and
+    writes each MjData's native state.
+
+    It keeps a :class:`flapsim.coupling.Aerodynamics` of the same model (``reference``) for what is not
+    per step: the wings' names and declarations, the stabiliser (its artificial armature is added to the
+    model here, as the Python step does), and views of a state copied out of an MjData (:meth:`sync`).
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        From :func:`compile_model`.
+    config : AeroConfig, optional
+        The same options the model was compiled with.
+    stabilise_added_mass : bool
+        As :class:`flapsim.coupling.Aerodynamics`.
+    """
+
+    def __init__(self, model: mujoco.MjModel, *, config=None, stabilise_added_mass: bool = True):
+        from .session import Aerodynamics
+
+        register()
+        self.model = model
+        try:
+            k = model.numeric(NUMERIC).id
+        except KeyError:
+            raise ValueError(f"the model has no '{NUMERIC}' numeric: compile it with "
+                             "flapsim.coupling.native.compile_model") from None
+        self.reference = Aerodynamics(model, config=config, backend="compiled",
+                                      stabilise_added_mass=stabilise_added_mass)
+        const, nstate = _pack(self.reference, model)
+        adr, size = int(model.numeric_adr[k]), int(model.numeric_size[k])
+        if size != const.size or int(model.numeric_data[adr + C["nstate"]]) != nstate:
+            raise ValueError("the model's native layout does not match these wings and options: compile it with "
+                             "compile_model and the same config")
+        model.numeric_data[adr:adr + size] = const
+        self._const = model.numeric_data[adr:adr + size]
+        self._instance = next(i for i in range(model.nplugin)
+                              if model.plugin_statenum[i] == nstate) if model.nplugin else None
+        if self._instance is None:
+            raise ValueError("the model has no flapsim.aero plugin instance")
+        self._psadr = int(model.plugin_stateadr[self._instance])
+        self.nstate = nstate
+        self.wings = self.reference.wings
+        self.stab_dofs = self.reference._stab_dofs
+        self._badqacc: dict = {}
+
+    # -- the state of one MjData ------------------------------------------------------------------------
+    def state(self, data: mujoco.MjData) -> np.ndarray:
+        """The native state of ``data`` (a writable view of its plugin_state)."""
+        return data.plugin_state[self._psadr:self._psadr + self.nstate]
+
+    def command(self, data: mujoco.MjData, cmd, *, t0: float | None = None) -> None:
+        """Drive ``data``'s motors with the voltage waveform of ``cmd`` (a VoltageCommand) from its next step;
+        ``t0``: the waveform's time origin, s (default: keep the current one)."""
+        st = self.state(data)
+        st[S["drive"]] = DRIVE_VOLTAGE
+        st[S["amplitude"]], st[S["differential"]], st[S["bias"]], st[S["split_cycle"]] = (
+            cmd.amplitude, cmd.differential, cmd.bias, cmd.split_cycle)
+        st[S["frequency"]] = cmd.frequency
+        if t0 is not None:
+            st[S["t0"]] = t0
+
+    def wind(self, data: mujoco.MjData, steady=(0.0, 0.0, 0.0), gust=(0.0, 0.0, 0.0), start: float = 0.0,
+             duration: float = 0.0) -> None:
+        """The wind of ``data``: ``steady`` (m/s, world) plus ``gust`` (m/s) over [start, start + duration] s
+        with smooth edges (see :class:`flapsim.scenario.WindProfile`)."""
+        st = self.state(data)
+        vals = np.concatenate([np.asarray(steady, float), np.asarray(gust, float), [start, duration]])
+        if vals.shape != (8,) or not np.all(np.isfinite(vals)) or duration < 0:
+            raise ValueError(f"wind: steady and gust must be three finite m/s each, start and duration finite "
+                             f"(duration >= 0), got {steady!r}, {gust!r}, {start!r}, {duration!r}")
+        st[S["wind_x"]:S["gust_duration"] + 1] = vals
+
+    def check(self, data: mujoco.MjData) -> None:
+        """Raise the error of the steps since the last check: a non-finite wing load or kinematics
+        (NonFiniteForceError), or MuJoCo's auto-reset after a bad acceleration (SimulationDivergedError)."""
+        from .session import NonFiniteForceError, SimulationDivergedError
+
+        bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        key = data._address
+        seen = self._badqacc.get(key, 0)
+        if bad < seen:
+            seen = 0  # the counters were cleared (mj_resetData): a user reset
+        self._badqacc[key] = bad
+        if bad > seen:
+            raise SimulationDivergedError(
+                f"MuJoCo reset the simulation after a bad acceleration (warning {bad}, now at t = {data.time:.6g} s): "
+                f"it diverged; try a smaller timestep (now {self.model.opt.timestep:g} s)")
+        st = self.state(data)
+        err = int(st[S["error"]])
+        if err:
+            what = "kinematics" if err & ERR_KINEMATICS else "load"
+            raise NonFiniteForceError(f"a wing's {what} became non-finite at t = {st[S['error_t']]:.6g} s; "
+                                      "its force was set to zero from then on")
+
+    def step(self, data: mujoco.MjData, n: int = 1) -> None:
+        """``mj_step(model, data, nstep=n)`` (MuJoCo's own loop: the native step runs inside), then :meth:`check`."""
+        mujoco.mj_step(self.model, data, nstep=int(n))
+        self.check(data)
+
+    def sync(self, data: mujoco.MjData):
+        """Copy ``data``'s wing states into :attr:`reference`'s arrays, so that its ``wing(name)`` views show
+        them (for logging); returns the reference."""
+        c = self._const
+        so, n = int(c[C["off_state"]]), int(c[C["nwstate"]])
+        self.reference._arena.state[:] = self.state(data)[so:so + n]
+        self.reference._counter[0] += 1  # the lazily built loads are stale
+        return self.reference
