@@ -82,6 +82,152 @@ def _parallel(steps: int, warm: int, n: int) -> float:
     return statistics.median(out)
 
 
+def _robot(kind: str):
+    """The robot (the default vehicle) for the native-step cases, flapping on its trim-like command."""
+    import mujoco
+
+    from .hover.drive import VoltageCommand, waveform
+    from .hover.vehicle import Hummingbird
+
+    aero = {"bare": "none", "fluid": "mujoco-fluid"}.get(kind, "flapsim")
+    v = Hummingbird("robot", aerodynamics=aero, engine="python" if kind in ("python", "bare", "fluid") else "native")
+    cmd = VoltageCommand(amplitude=8.8, bias=0.03)
+    v.reset(cmd, position=(0.0, 0.0, 1.0))
+    if kind in ("bare", "fluid", "native_fixed"):  # fixed controls: MuJoCo's own loop with nothing of flapsim's
+        v.data.ctrl[v._motors] = waveform(cmd, 0.0)
+        if v.native is not None:  # the plugin's drive off: the aerodynamics alone
+            from .coupling.native import S
+
+            v.native.state(v.data)[S["drive"]] = 0.0
+    mujoco.mj_forward(v.model, v.data)
+    return v
+
+
+def _time_native(v, steps: int) -> float:
+    """Seconds per step of ``mj_step(m, d, nstep=steps)`` (MuJoCo's C loop; the native step inside, if any)."""
+    import mujoco
+
+    t0 = time.perf_counter()
+    mujoco.mj_step(v.model, v.data, nstep=steps)
+    return (time.perf_counter() - t0) / steps
+
+
+def _time_python(v, steps: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        v.step()
+    return (time.perf_counter() - t0) / steps
+
+
+def _threads(steps: int, nsim: int, nthread: int) -> float:
+    """Vehicle-steps per second of ``nsim`` native robots of one model, in ``nthread`` threads."""
+    import concurrent.futures
+
+    import mujoco
+
+    v = _robot("native")
+    datas = []
+    for _ in range(nsim):
+        d = mujoco.MjData(v.model)
+        mujoco.mj_copyData(d, v.model, v.data)
+        datas.append(d)
+    with concurrent.futures.ThreadPoolExecutor(nthread) as pool:
+        t0 = time.perf_counter()
+        list(pool.map(lambda d: mujoco.mj_step(v.model, d, nstep=steps), datas))
+        return nsim * steps / (time.perf_counter() - t0)
+
+
+def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
+    """The robot on the native step against MuJoCo's own C loop, interleaved; medians (see report_native)."""
+    import os
+
+    say = progress or (lambda msg: None)
+    if quick:
+        repeats, steps = 1, 60
+    kinds = ("bare", "native", "native_fixed", "python", "fluid")
+    cases = {k: _robot(k) for k in kinds}
+    warm = 4 * 147 if quick else 12 * 147  # strokes, so that the wake holds its remembered filaments
+    say("native: warming up")
+    for k, v in cases.items():
+        (_time_python if k == "python" else _time_native)(v, warm)
+    samples = {k: [] for k in kinds}
+    thr = {1: [], 2: []}
+    for rep in range(repeats):
+        say(f"native: repetition {rep + 1}/{repeats}")
+        for k, v in cases.items():
+            n = max(20, steps // 6) if k == "python" else steps
+            samples[k].append((_time_python if k == "python" else _time_native)(v, n))
+        for nt in thr:
+            thr[nt].append(_threads(max(20, steps // 4), 4, nt))
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    us = 1e6
+    bare = med["bare"]
+    out = {"model": "hummingbird robot (passive pitch, motor drive)", "repeats": repeats, "steps_per_case": steps,
+           "quick": quick, "bare_us_per_step": bare * us, "native_us_per_step": med["native"] * us,
+           "native_ratio": med["native"] / bare,
+           "native_fixed_us_per_step": med["native_fixed"] * us,
+           "python_us_per_step": med["python"] * us, "python_ratio": med["python"] / bare,
+           "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": med["fluid"] / bare,
+           "threads": {str(nt): statistics.median(v) for nt, v in thr.items()},
+           "cores": os.cpu_count()}
+    out["thread_speedup_2"] = out["threads"]["2"] / out["threads"]["1"]
+    if not quick:
+        say("native: flapsim hover (6 s, trim included, empty trim cache)")
+        out["hover"] = _hover_wall()
+    return out
+
+
+def _hover_wall() -> dict:
+    """Wall time of the default 6 s ``flapsim hover`` from an empty trim cache and again from a warm one."""
+    import os
+
+    from . import scenario
+    from .hover import sim
+
+    old = os.environ.get("FLAPSIM_CACHE_DIR")
+    with tempfile.TemporaryDirectory(prefix="flapsim-bench-cache-") as tmp:
+        os.environ["FLAPSIM_CACHE_DIR"] = tmp
+        try:
+            sim._TRIMS.clear()  # this process's memory of trims too
+            t0 = time.perf_counter()
+            r = sim.run(scenario.load("hover"))
+            cold = time.perf_counter() - t0
+            sim._TRIMS.clear()
+            t0 = time.perf_counter()
+            sim.run(scenario.load("hover"))
+            warm = time.perf_counter() - t0
+        finally:
+            if old is None:
+                os.environ.pop("FLAPSIM_CACHE_DIR", None)
+            else:
+                os.environ["FLAPSIM_CACHE_DIR"] = old
+    return {"sim_s": r.summary["sim_s"], "wall_s_trim_computed": cold, "wall_s_trim_cached": warm,
+            "flight_wall_s": r.summary["wall_s"]}
+
+
+def report_native(r: dict) -> str:
+    lines = [
+        f"native step: {r['model']}, medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps"
+        + (" (QUICK MODE)" if r["quick"] else ""),
+        f"  bare: mj_step(m, d, nstep) in MuJoCo's C loop, fixed controls: {r['bare_us_per_step']:8.1f} us/step",
+        f"  full model + drive, native step:                 {r['native_us_per_step']:8.1f} us/step   "
+        f"x{r['native_ratio']:.2f} bare",
+        f"    the same with the drive off (fixed voltage):   {r['native_fixed_us_per_step']:8.1f} us/step   (the "
+        "wings then barely move: this is not the drive's share alone)",
+        f"  the Python step (reference engine):              {r['python_us_per_step']:8.1f} us/step   "
+        f"x{r['python_ratio']:.2f} bare",
+        f"  MuJoCo's ellipsoid fluid model instead:          {r['fluid_us_per_step']:8.1f} us/step   "
+        f"x{r['fluid_ratio']:.2f} bare",
+        f"  4 native robots of one model in threads: 1 thread {r['threads']['1']:.0f}, 2 threads "
+        f"{r['threads']['2']:.0f} vehicle-steps/s (x{r['thread_speedup_2']:.2f}; {r['cores']} cores)",
+    ]
+    if "hover" in r:
+        h = r["hover"]
+        lines.append(f"  flapsim hover ({h['sim_s']:.0f} s): {h['wall_s_trim_computed']:.1f} s wall with the trim "
+                     f"computed, {h['wall_s_trim_cached']:.1f} s with it cached (flight loop {h['flight_wall_s']:.1f} s)")
+    return "\n".join(lines)
+
+
 def measure(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
     """Run the benchmark; return medians (seconds) and derived figures.  ``quick``: tiny runs, checks it works."""
     from . import robofly
@@ -179,7 +325,10 @@ def report(r: dict) -> str:
 def main(args) -> int:
     import sys
 
-    r = measure(repeats=max(1, int(args.repeats)), steps=max(10, int(args.steps)), quick=args.quick,
-                progress=lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True))
-    print(json.dumps(r, indent=2) if args.json else report(r))
+    say = lambda msg: print(f"bench: {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    nat = measure_native(repeats=max(1, int(args.repeats)), steps=max(10, int(args.steps)), quick=args.quick,
+                         progress=say)
+    r = measure(repeats=max(1, int(args.repeats)), steps=max(10, int(args.steps)), quick=args.quick, progress=say)
+    r["native"] = nat
+    print(json.dumps(r, indent=2) if args.json else report_native(nat) + "\n" + report(r))
     return 0

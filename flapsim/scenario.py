@@ -174,20 +174,12 @@ class Scenario:
         return AeroConfig(components=Components.only(*self.components), kutta_fraction=self.kutta_fraction)
 
     def wind_function(self):
+        """The scenario's wind: None (still air), a steady (3,) array, m/s, or a :class:`WindProfile`."""
         steady = np.array(self.wind_steady)
         gust = np.array(self.wind_gust)
         if not np.any(gust) or self.gust_duration_s <= 0:
             return steady if np.any(steady) else None
-        t0, dur = self.gust_start_s, self.gust_duration_s
-        edge = min(0.1, dur / 4)
-
-        def wind(t):
-            if t <= t0 or t >= t0 + dur:
-                return steady
-            up = min(1.0, (t - t0) / edge, (t0 + dur - t) / edge)
-            return steady + gust * (0.5 - 0.5 * math.cos(math.pi * up))
-
-        return wind
+        return WindProfile(tuple(steady), tuple(gust), self.gust_start_s, self.gust_duration_s)
 
     def as_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
@@ -199,6 +191,30 @@ _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_
 CONTROLLER_KINDS = ("cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
 _LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0), reference_hz=(0.0, 100.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class WindProfile:
+    """A steady wind plus one gust with smooth edges, as a function of simulation time.
+
+    ``steady`` and ``gust`` are world-frame velocities, m/s; the gust acts over [``start``, ``start`` +
+    ``duration``] s, ramping in and out over ``min(0.1 s, duration / 4)`` on a half cosine.  The native
+    step evaluates the same formula (flapsim.coupling.native), so both engines fly the same gust.
+    """
+
+    steady: tuple = (0.0, 0.0, 0.0)
+    gust: tuple = (0.0, 0.0, 0.0)
+    start: float = 0.0
+    duration: float = 0.0
+
+    def __call__(self, t: float) -> np.ndarray:
+        steady = np.asarray(self.steady, dtype=float)
+        t0, dur = self.start, self.duration
+        if dur <= 0 or t <= t0 or t >= t0 + dur:
+            return steady
+        edge = min(0.1, dur / 4)
+        up = min(1.0, (t - t0) / edge, (t0 + dur - t) / edge)
+        return steady + np.asarray(self.gust, dtype=float) * (0.5 - 0.5 * math.cos(math.pi * up))
 
 
 def from_dict(data: dict, *, source: str = "scenario") -> Scenario:

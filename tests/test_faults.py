@@ -338,7 +338,7 @@ def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path):
 
     rrd = tmp_path / "cut.rrd"
     env = {**os.environ, "HOME": str(tmp_path)}
-    proc = subprocess.Popen([sys.executable, "-m", "flapsim", "hover", "--seconds", "30", "--rrd", str(rrd)],
+    proc = subprocess.Popen([sys.executable, "-m", "flapsim", "hover", "--seconds", "600", "--rrd", str(rrd)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     deadline = time.time() + 120
     while time.time() < deadline and not (rrd.exists() and rrd.stat().st_size > 100_000):

@@ -178,3 +178,40 @@ def test_an_unbound_or_foreign_model_is_refused(robot):
     plain = mujoco.MjModel.from_xml_path(str(model_file))
     with pytest.raises(ValueError, match="compile_model"):
         native.NativeAerodynamics(plain)
+
+
+def test_a_state_changed_after_the_forward_that_fixed_its_loads_is_an_error(robot):
+    _, m, na = robot
+    d = _start(m, na)
+    na.step(d, 200)
+    mujoco.mj_forward(m, d)  # computes this step's loads
+    d.qvel[:3] += (0.0, 0.3, 0.0)  # then the state changes: those loads would be stale
+    mujoco.mj_step(m, d)
+    with pytest.raises(RuntimeError, match="changed after the mj_forward"):
+        na.check(d)
+
+
+def test_the_first_step_is_recomputed_exactly_after_a_state_change(robot):
+    _, m, na = robot
+    a = _start(m, na)  # _start ends with mj_forward: the first step's loads are computed from the start pose
+    a.qvel[:3] = (0.1, 0.0, 0.0)  # changed before the first step: the first step is computed again
+    na.step(a, 300)
+    b = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, b, m.key(KEYFRAME).id)
+    b.qpos[:3] = (0.0, 0.0, 0.3)
+    b.qvel[:3] = (0.1, 0.0, 0.0)
+    na.command(b, CMD, t0=0.0)
+    na.step(b, 300)  # no forward before the change
+    assert np.array_equal(a.qpos, b.qpos)
+
+
+def test_the_vehicles_smaller_shedding_buffer_gives_the_same_flight():
+    from flapsim.aero import AeroConfig
+
+    big = Hummingbird("robot", config=AeroConfig(shedding_buffer=2048))
+    small = Hummingbird("robot")  # the vehicle's default: Hummingbird.SHEDDING_BUFFER
+    assert small.native.nstate < big.native.nstate / 2
+    for hb in (big, small):
+        hb.reset(CMD, position=(0.0, 0.0, 0.3))
+        hb.fly(1500)  # 10 strokes
+    assert np.array_equal(big.data.qpos, small.data.qpos)

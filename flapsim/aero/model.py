@@ -193,6 +193,11 @@ class AeroConfig:
         Secondary-wake filaments kept (finished strokes), >= 1.  Default 10.
     filament_bins : int
         Point vortices per filament, >= 1.  Default 24.
+    shedding_buffer : int
+        Shedding events (steps) of one stroke buffered per strip before they are merged in place into
+        ``shedding_buffer / 2`` positions, >= 2 ``filament_bins``.  Default 4096: a Robofly stroke at its
+        timestep fits.  A stroke that fits gives the same wake whatever the size; the buffer is most of a
+        wing's state (2 x 8 bytes x strips x this), which the native step copies with every MjData.
     vortex_core : float
         Core radius of the filament vortices in local semichords, > 0.
         Default 1.0.
@@ -216,6 +221,7 @@ class AeroConfig:
     descent: Descent = Descent.SELF_INDUCED
     remembered_strokes: int = 10
     filament_bins: int = 24
+    shedding_buffer: int = 4096
     vortex_core: float = 1.0
     downwash: float | None = None
     swept_area_excludes_root: bool = False
@@ -237,10 +243,12 @@ class AeroConfig:
             v = getattr(self, name)
             if not (math.isfinite(v) and -1.0 <= v <= 1.0):
                 bad(name, "must lie on the chord, -1 <= zeta <= 1")
-        for name in ("remembered_strokes", "filament_bins"):
+        for name in ("remembered_strokes", "filament_bins", "shedding_buffer"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 bad(name, "must be an integer >= 1")
+        if self.shedding_buffer < 2 * self.filament_bins:
+            bad("shedding_buffer", f"must hold at least 2 filament_bins ({2 * self.filament_bins}) events")
         if not (math.isfinite(self.vortex_core) and self.vortex_core > 0.0):
             bad("vortex_core", "must be a positive number of semichords")
         if self.descent is Descent.FIXED:
@@ -502,7 +510,7 @@ class WakeState:
         # the same indicial functions on the bound circulation, for the shedding (Shedding.BOUND)
         self.wagner_circ = IndicialState(self.wagner.coeffs, n)
         self.kussner_circ = IndicialState(self.kussner.coeffs, n)
-        self.wake = SecondaryWake(n, config.remembered_strokes, config.filament_bins)
+        self.wake = SecondaryWake(n, config.remembered_strokes, config.filament_bins, config.shedding_buffer)
         self.s = np.zeros(n)
         self.speed_prev = np.zeros(n)
         self.gamma_prev = np.zeros(n)

@@ -77,14 +77,15 @@ def _raw(address: int, nbytes: int) -> np.ndarray:
     return np.frombuffer(ctypes.string_at(address, nbytes), dtype=np.uint64)
 
 
-def _anchor(obj, name: str, names: list[str], nbytes: int) -> int:
-    """Byte offset of ``names[0]`` given that field ``name`` holds the address of ``obj.name``."""
-    addr = getattr(obj, name).ctypes.data
-    hits = np.flatnonzero(_raw(obj._address, nbytes) == addr) * 8
-    base = [int(h) - 8 * names.index(name) for h in hits]
-    if not base:
-        raise LayoutError(f"could not find the {name} pointer in the struct")
-    return base[-1]  # (a zero-size array before it may share the address; the field itself is the last hit)
+def _first(address: int, value, limit: int, dtype=np.uint64) -> int:
+    """Byte offset of the first 8-byte ``value`` from ``address`` on, read page by page (so that nothing past
+    the struct is read once it is found), or -1 within ``limit`` bytes."""
+    page = 4096
+    for start in range(0, limit, page):
+        hit = np.flatnonzero(_raw(address + start, page).view(dtype) == value)
+        if hit.size:
+            return start + 8 * int(hit[0])
+    return -1
 
 
 _PROBE = """<mujoco>
@@ -92,7 +93,11 @@ _PROBE = """<mujoco>
   <worldbody><body><freejoint/><geom size=".1"/><body pos="0 0 .2"><joint name="j" type="hinge"/><geom size=".05"/></body>
   </body></worldbody>
   <actuator><motor joint="j"/></actuator>
+  <sensor><jointpos joint="j"/></sensor>
 </mujoco>"""
+#: Checked as well (not read by the native step): with numeric_adr after them, they bracket the plugin fields,
+#: which a model without plugins leaves empty.
+_BRACKETS = ("sensor_plugin",)
 
 
 @functools.lru_cache(maxsize=None)
@@ -111,28 +116,36 @@ def offsets() -> dict:
     m = mujoco.MjModel.from_xml_string(_PROBE)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    nbytes = 1 << 20
-    dbase = _anchor(d, "qpos", dptr, nbytes)
-    mbase = _anchor(m, "numeric_data", mptr, 1 << 16)
-    out = {"data": {f: dbase + 8 * dptr.index(f) for f in DATA_FIELDS},
-           "model": {f: mbase + 8 * mptr.index(f) for f in MODEL_FIELDS},
-           "model_size": {f: 8 * msize.index(f) for f in ("nnumeric", "nbody", "nv", "nu")}}
-    # the scalars: time (mjData) and opt.timestep (mjModel), found by unique values and checked
+    # mjData: time (a unique value), energy[2], then the pointer block in mjdata.h's order
     d.time = 8191.123456789
-    hits = np.flatnonzero(_raw(d._address, nbytes).view(np.float64) == d.time) * 8
+    t_off = _first(d._address, d.time, 1 << 20, np.float64)
+    if t_off < 0:
+        raise LayoutError("could not find mjData.time")
+    dbase = t_off + 24
+    # mjModel: the leading sizes, then (after the options) the pointer block, anchored at numeric_data
+    k = mptr.index("numeric_data")
+    hit = _first(m._address + 8 * k, m.numeric_data.ctypes.data, 1 << 16)
+    if hit < 0:
+        raise LayoutError("could not find mjModel.numeric_data")
+    mbase = hit
     m.opt.timestep = 0.000123456789
-    mhits = np.flatnonzero(_raw(m._address, 1 << 16).view(np.float64) == m.opt.timestep) * 8
-    if len(hits) != 1 or len(mhits) != 1:
-        raise LayoutError("could not find mjData.time or mjModel.opt.timestep")
-    out["data"]["time"], out["model"]["timestep"] = int(hits[0]), int(mhits[0])
+    t_hits = np.flatnonzero(_raw(m._address, mbase).view(np.float64) == m.opt.timestep) * 8
+    if len(t_hits) != 1:
+        raise LayoutError("could not find mjModel.opt.timestep")
+    out = {"data": {f: dbase + 8 * dptr.index(f) for f in DATA_FIELDS},
+           "model": {f: mbase + 8 * mptr.index(f) for f in MODEL_FIELDS + _BRACKETS},
+           "model_size": {f: 8 * msize.index(f) for f in ("nnumeric", "nbody", "nv", "nu")}}
+    out["data"]["time"], out["model"]["timestep"] = t_off, int(t_hits[0])
     _check(out, m, d)
+    for f in _BRACKETS:
+        del out["model"][f]
     return out
 
 
 def _check(off: dict, m, d) -> None:
     """Every offset in ``off`` against the bindings' view of ``m`` and ``d`` (fields of size 0 skipped)."""
-    draw, mraw = _raw(d._address, max(off["data"].values()) + 8), _raw(m._address, max(
-        list(off["model"].values()) + list(off["model_size"].values())) + 8)
+    draw = _raw(d._address, max(off["data"].values()) + 8)
+    mraw = _raw(m._address, max(list(off["model"].values()) + list(off["model_size"].values())) + 8)
     for f, o in off["data"].items():
         if f == "time":
             ok = draw.view(np.float64)[o // 8] == d.time

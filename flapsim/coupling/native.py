@@ -56,11 +56,13 @@ S = {name: i for i, name in enumerate((
     "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t",
     "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0",
     "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
-    "lift_impulse", "work", "accum_t",
+    "lift_impulse", "work", "accum_t", "fingerprint", "first",
 ))}
 NS = 32  # header size
 #: Error bits in S["error"] (the first failure's bits; its time in S["error_t"]).
 ERR_KINEMATICS, ERR_LOADS = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+#: The state changed after this step's loads were computed (an mj_forward, then a new qpos/qvel, then mj_step).
+ERR_STALE = 64
 DRIVE_NONE, DRIVE_VOLTAGE = 0.0, 1.0
 
 # the constants numeric: a header, then the layout table, stabiliser dofs and inertias, motor ids, constants
@@ -127,7 +129,9 @@ def _build():
     P_DRIVE, P_AMP, P_DIFF, P_BIAS, P_SPLIT, P_FREQ, P_T0 = (S[k] for k in (
         "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0"))
     P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
-    P_LIFT, P_WORK, P_ACCT = S["lift_impulse"], S["work"], S["accum_t"]
+    P_LIFT, P_WORK, P_ACCT, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "accum_t", "fingerprint",
+                                                                "first"))
+    ERR_STALE_ = ERR_STALE
     BADK, BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
 
     @numba.njit(nogil=True)
@@ -190,6 +194,19 @@ def _build():
             st[i] = 0.0
         reset_wings(c, st)
 
+    @numba.njit(nogil=True)
+    def fingerprint(c, d, nbody):
+        """A weighted sum of the wing bodies' positions and velocities: what this step's loads were computed from."""
+        xpos = _f64(_load_ptr(d + D_XPOS), 3 * nbody)
+        cvel = _f64(_load_ptr(d + D_CVEL), 6 * nbody)
+        lo, cols = int(c[C_OFF_LAYOUT]), int(c[C_COLS])
+        f = 0.0
+        for k in range(int(c[C_NWINGS])):
+            b = int(c[lo + k * cols + 6])
+            for j in range(6):
+                f += (j + 1.0 + 7.0 * k) * cvel[6 * b + j] + (j + 2.0 + 7.0 * k) * xpos[3 * b + j % 3]
+        return f
+
     @numba.njit(nogil=True, error_model="numpy")
     def waveform(amp, split, bias, f, tp, supply):
         sigma = split
@@ -211,9 +228,18 @@ def _build():
         c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
         psadr = numba.carray(_i32p(_load_ptr(m + M_PSADR)), instance + 1)[instance]
         st = _f64(_load_ptr(d + D_PS) + 8 * psadr, int(c[C_NSTATE]))
-        if st[P_PENDING] != 0.0:
-            return  # this step's loads and controls are written
         t = numba.carray(_f64p(d + D_TIME), 1)[0]
+        nbody = int(c[C_NBODY])
+        if st[P_PENDING] != 0.0:  # this step's loads and controls are written
+            if t != st[P_TPREV] or fingerprint(c, d, nbody) == st[P_FINGER]:
+                return  # an RK4 stage (those come at later times) or another mj_forward of the same state
+            # the state was changed after the mj_forward that computed this step's loads
+            if st[P_FIRST] == 0.0:  # they are stale: said by check(), not applied silently
+                if st[P_ERR] == 0.0:
+                    st[P_ERRT] = t
+                st[P_ERR] = float(int(st[P_ERR]) | ERR_STALE_)
+                return
+            st[P_HAVE] = 0.0  # the first step from the initial state: computed again, exactly, from the new one
         h = numba.carray(_f64p(m + M_H), 1)[0]
         have = st[P_HAVE] != 0.0
         if have and t < st[P_TPREV] - (1e-9 * h + 1e-12 * abs(t)):
@@ -222,7 +248,7 @@ def _build():
             reset_wings(c, st)
             for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK, P_ACCT):
                 st[k] = 0.0
-        nbody, nv = int(c[C_NBODY]), int(c[C_NV])
+        nv = int(c[C_NV])
         dt = t - st[P_TPREV] if have else 0.0
         # the drive: the robot's voltage waveform (drive.waveform), held over the step
         if st[P_DRIVE] == DRIVE_VOLTAGE:
@@ -296,6 +322,8 @@ def _build():
         st[P_STEPS] += 1.0
         st[P_TPREV] = t
         st[P_HAVE] = 1.0
+        st[P_FINGER] = fingerprint(c, d, nbody)
+        st[P_FIRST] = 0.0 if have else 1.0
         st[P_PENDING] = 1.0
 
     @numba.cfunc(types.void(types.intp, types.intp, types.int32, types.int32))
@@ -533,6 +561,11 @@ class NativeAerodynamics:
                 f"it diverged; try a smaller timestep (now {self.model.opt.timestep:g} s)")
         st = self.state(data)
         err = int(st[S["error"]])
+        if err & ERR_STALE:
+            raise RuntimeError(
+                f"the state was changed after the mj_forward at t = {st[S['error_t']]:.6g} s that computed that "
+                "step's aerodynamic loads (the native step computes them once per step, at the first mj_forward): "
+                "set qpos/qvel before calling mj_forward, or call mj_resetData")
         if err:
             what = "kinematics" if err & ERR_KINEMATICS else "load"
             raise NonFiniteForceError(f"a wing's {what} became non-finite at t = {st[S['error_t']]:.6g} s; "

@@ -98,6 +98,9 @@ class VoltageDrive:
         self.frequency = float(frequency)
         self.reset(command, t0=t0)
 
+    #: Called with each new command (the native engine mirrors it into the simulation's state).
+    on_command = None
+
     def reset(self, command: VoltageCommand, *, t0: float = 0.0) -> None:
         self._cmd = command
         self._t0 = float(t0)
@@ -105,6 +108,8 @@ class VoltageDrive:
 
     def command(self, cmd: VoltageCommand) -> None:
         self._cmd = cmd
+        if self.on_command is not None:
+            self.on_command(cmd)
 
     def __call__(self, t: float) -> tuple[float, float]:
         self._t = float(t)

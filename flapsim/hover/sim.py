@@ -115,7 +115,9 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     drawn = sc.seed if sc.randomize_vehicle else None
     tr = trim_for(sc.variant, cfg, progress=say, randomize=drawn)
     wind = sc.wind_function()
-    hb = Hummingbird(sc.variant, config=cfg, wind=wind, randomize=drawn)
+    # a recording logs every wing's loads and wake per step from the Python step's arrays: it flies on the
+    # Python engine (the same trajectory, bit for bit: tests/test_native.py); otherwise the native one
+    hb = Hummingbird(sc.variant, config=cfg, wind=wind, randomize=drawn, engine="python" if rrd is not None else "auto")
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
         controller = make_controller(sc, hb.mass, progress=say)
@@ -160,6 +162,12 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     power = 0.0
     worst_margin = math.inf
     cmd = start_cmd
+    native = hb.native
+    if native is not None:
+        from ..coupling.native import S as _S
+
+        nst, lift_i, work_i = native.state(d), _S["lift_impulse"], _S["work"]
+        lift_prev, work_prev = nst[lift_i], nst[work_i]
     wall0 = time.perf_counter()
     last_print = wall0
     try:
@@ -204,22 +212,27 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                     if "attitude_error_rad" in last:
                         recorder.log_scalars("attitude_error_rad", last["attitude_error_rad"], names=["x", "y", "z"])
             hb.drive()
-            hb.aero.apply(d)
+            hb.apply()
             beat = int(hb.pattern.phase)
             if beat != beat_now:
                 if beat_now is not None and beat_steps:
                     beat_lift.append(beat_sum / beat_steps)
                 beat_now, beat_sum, beat_steps = beat, 0.0, 0
             beat_steps += 1
-            for w in hb.aero.wings:
-                beat_sum += float(w.out.force[2])
-                b = w.body
-                vel = np.zeros(6)
-                _obj_vel(m, d, b, vel)
-                power -= float(w.out.force @ vel[3:] + w.out.torque @ vel[:3]) * h
+            if native is None:
+                for w in hb.aero.wings:
+                    beat_sum += float(d.xfrc_applied[w.body, 2])
+                    vel = np.zeros(6)
+                    _obj_vel(m, d, w.body, vel)
+                    power -= float(d.xfrc_applied[w.body, :3] @ vel[3:] + d.xfrc_applied[w.body, 3:] @ vel[:3]) * h
             if tick or i % 7 == 0:
                 worst_margin = min(worst_margin, hb.joint_limit_margin())
             mujoco.mj_step(m, d)
+            if native is not None:  # the plugin's running sums: the wings' vertical impulse and their work
+                hb.after_step()
+                beat_sum += (nst[lift_i] - lift_prev) / h
+                power -= nst[work_i] - work_prev
+                lift_prev, work_prev = nst[lift_i], nst[work_i]
             if not np.all(np.isfinite(d.qpos)):
                 raise FloatingPointError(f"the simulation diverged at t = {d.time:.4f} s")
             if progress and time.perf_counter() - last_print > 0.5 and sim_s > 3:

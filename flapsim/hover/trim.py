@@ -112,15 +112,15 @@ def mean_wrench(vehicle: Hummingbird, command: WingbeatCommand, *, body_pitch: f
             d.qpos[:7] = hold_q
             d.qvel[:6] = 0.0
             c = d.xipos[vehicle.torso]
-            for w in vehicle.aero.wings:
-                total[:3] += w.out.force
-                total[3:] += w.out.torque + np.cross(d.xipos[w.body] - c, w.out.force)
+            for w in vehicle.aero.wings:  # the wrench each wing got in that step (either engine writes it here)
+                f, tq = d.xfrc_applied[w.body, :3], d.xfrc_applied[w.body, 3:]
+                total[:3] += f
+                total[3:] += tq + np.cross(d.xipos[w.body] - c, f)
             total[:3] += vehicle.mass * g
             total[3:] += np.cross(d.xipos[bodies] - c, masses[:, None] * g).sum(axis=0)
         return total / n
     p0, t0 = momentum()
-    for _ in range(n):
-        vehicle.step()
+    vehicle.fly(n)
     p1, t1 = momentum()
     return (p1 - p0) / (t1 - t0)
 

@@ -107,7 +107,7 @@ def release(model: mujoco.MjModel, data: mujoco.MjData, velocity=(0.0, 0.0, 0.0)
     rigidly at ``velocity`` (m/s, world) and ``angular_velocity`` (rad/s, body
     axes): ``qvel[:6] = v0 - M[:6, :6]^-1 M[:6, 6:] qvel[6:]``.
     """
-    mujoco.mj_forward(model, data)
+    mujoco.mj_fwdPosition(model, data)  # the mass matrix (not mj_forward: that would fix this step's loads)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
     v0 = np.concatenate([np.asarray(velocity, dtype=float), np.asarray(angular_velocity, dtype=float)])
@@ -162,6 +162,8 @@ class Hummingbird:
         idealised servo-driven vehicles (commands :class:`~flapsim.hover.wingbeat.WingbeatCommand`): pitch
         driven by a servo, or a passive torsional-spring hinge.
     config : AeroConfig, optional
+        The aerodynamic options; a default ``shedding_buffer`` becomes :attr:`SHEDDING_BUFFER` (a stroke of
+        this vehicle fits it: the same wake, a smaller state).
     wind : array (3,) or callable of time, optional
         World-frame wind, m/s.
     aerodynamics : {"flapsim", "mujoco-fluid", "none"}
@@ -176,13 +178,24 @@ class Hummingbird:
     randomize : int or None
         The robot only: a seed that draws this vehicle from the robot's build-to-build spread
         (:func:`randomize_robot`; ``drawn`` holds what was drawn); None (default): the nominal robot.
+    engine : {"auto", "native", "python"}
+        ``"native"``: MuJoCo steps the aerodynamics and the motors' voltage waveform itself (the
+        ``flapsim.aero`` plugin, :mod:`flapsim.coupling.native`): ``mj_step`` alone flies the robot, with no
+        Python per step.  ``"python"``: flapsim's Python step before each ``mj_step`` (the reference; the two
+        fly bit-identical trajectories, ``tests/test_native.py``).  ``"auto"`` (default): native for the robot
+        with flapsim's aerodynamics on the compiled backend, a steady wind or a :class:`WindProfile`, where
+        the native step can run; python otherwise.
     """
 
     AERODYNAMICS = ("flapsim", "mujoco-fluid", "none")
+    #: The shedding buffer the vehicle gives AeroConfig when the caller leaves it at its default.
+    SHEDDING_BUFFER = 512
 
     def __init__(self, variant: str = "robot", *, config: AeroConfig | None = None, wind=None,
                  aerodynamics: str = "flapsim", strips: int | None = None, backend: str = "auto",
-                 randomize: int | None = None):
+                 randomize: int | None = None, engine: str = "auto"):
+        if engine not in ("auto", "native", "python"):
+            raise ValueError(f"engine must be 'auto', 'native' or 'python', got {engine!r}")
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
         if aerodynamics not in self.AERODYNAMICS:
@@ -196,7 +209,18 @@ class Hummingbird:
             for t in spec.texts:
                 if t.name.startswith("flapsim.wing.") and "strips=" in t.data:
                     t.data = re.sub(r"strips=\d+", f"strips={strips}", t.data)
-        self.model = spec.compile()
+        self.engine = self._choose_engine(engine, variant, aerodynamics, backend, wind)
+        config = AeroConfig() if config is None else config
+        if config.shedding_buffer == AeroConfig.shedding_buffer:
+            # a stroke is ~150 steps at 34 Hz and 0.1 ms: 512 events hold it 3.5 times over (the same wake as
+            # any larger buffer), and each simulation's state is 0.7 MB instead of 2.4 MB
+            config = dataclasses.replace(config, shedding_buffer=self.SHEDDING_BUFFER)
+        if self.engine == "native":
+            from ..coupling import native
+
+            self.model = native.compile_model(spec, config=config)
+        else:
+            self.model = spec.compile()
         self.drawn = None
         if randomize is not None:
             if variant != "robot":
@@ -209,7 +233,12 @@ class Hummingbird:
         self.servos = servos_for(m) if variant in SERVO_VARIANTS else None
         self.command_type = WingbeatCommand if self.servos is not None else VoltageCommand
         self.aerodynamics = aerodynamics
-        if aerodynamics == "flapsim":
+        self.native = None
+        self._wind = wind
+        if aerodynamics == "flapsim" and self.engine == "native":
+            self.native = native.NativeAerodynamics(m, config=config)
+            self.aero = self.native.reference  # the wings' declarations and options (not stepped)
+        elif aerodynamics == "flapsim":
             self.aero = Aerodynamics(m, config=config, wind=wind, backend=backend)
         else:
             self.aero = None
@@ -235,6 +264,39 @@ class Hummingbird:
         self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
 
+    @staticmethod
+    def _choose_engine(engine, variant, aerodynamics, backend, wind) -> str:
+        from ..scenario import WindProfile
+
+        why = None
+        if variant in SERVO_VARIANTS:
+            why = f"the {variant} variant's servo pattern runs in Python"
+        elif aerodynamics != "flapsim":
+            why = f"aerodynamics={aerodynamics!r}"
+        elif backend == "reference":
+            why = "the reference backend is numpy"
+        elif callable(wind) and not isinstance(wind, WindProfile):
+            why = "a wind function of time (give a WindProfile or a steady wind)"
+        if why is None:
+            from ..coupling import native
+
+            if not native.available():
+                why = "the native step is unavailable here"
+        if engine == "native" and why is not None:
+            raise ValueError(f"engine='native' cannot fly this vehicle: {why}")
+        if engine == "auto":
+            return "python" if why is not None else "native"
+        return engine
+
+    def _native_wind(self) -> None:
+        from ..scenario import WindProfile
+
+        w = self._wind
+        if isinstance(w, WindProfile):
+            self.native.wind(self.data, w.steady, w.gust, w.start, w.duration)
+        elif w is not None:
+            self.native.wind(self.data, np.asarray(w, dtype=float))
+
     # -- state -------------------------------------------------------------------
     def reset(self, command: WingbeatCommand | VoltageCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
               velocity=(0.0, 0.0, 0.0)) -> None:
@@ -254,6 +316,11 @@ class Hummingbird:
             place_wings(m, d, self.servos, self.pattern(0.0))
         else:  # the robot starts at rest, wings at mid-stroke and hanging: the motors start it flapping
             self.pattern = VoltageDrive(command, t0=0.0)
+            if self.native is not None:  # the plugin applies the waveform; the pattern keeps the phase
+                na, data = self.native, d
+                na.command(data, command, t0=0.0)
+                self._native_wind()
+                self.pattern.on_command = lambda cmd: na.command(data, cmd)
         if self.aero is not None:
             self.aero.reset()
         mujoco.mj_forward(m, d)
@@ -270,15 +337,44 @@ class Hummingbird:
         """Set the controls at the current time: every servo's from the pattern (returns the targets), or the
         motors' voltages (returns them, V)."""
         targets = self.pattern(self.data.time)
-        if self.servos is None:
+        if self.native is not None:
+            pass  # the plugin writes the same voltages inside mj_step
+        elif self.servos is None:
             self.data.ctrl[self._motors] = targets
         else:
             drive(self.servos, self.data, targets)
         return targets
 
+    def apply(self) -> None:
+        """Write the aerodynamic loads for the coming ``mj_step`` (the native engine does so inside it)."""
+        if self.native is None and self.aero is not None:
+            self.aero.apply(self.data)
+
+    def after_step(self) -> None:
+        """Raise the native step's errors of the last steps (see NativeAerodynamics.check); no-op otherwise."""
+        if self.native is not None:
+            self.native.check(self.data)
+
+    def fly(self, steps: int) -> None:
+        """``steps`` steps with the command as it is: one ``mj_step(nstep=steps)`` on the native engine."""
+        if self.native is not None:
+            self.pattern._t = float(self.data.time)
+            self.native.step(self.data, steps)
+            self.pattern._t = float(self.data.time)
+        else:
+            for _ in range(int(steps)):
+                self.step()
+
+    def wing_wrench(self, k: int) -> np.ndarray:
+        """The world wrench (force N, torque N m about the wing's COM) that wing ``k`` gets this step."""
+        return self.data.xfrc_applied[self.aero.wings[k].body]
+
     def step(self) -> None:
         self.drive()
-        if self.aero is not None:
+        if self.native is not None:
+            mujoco.mj_step(self.model, self.data)
+            self.native.check(self.data)
+        elif self.aero is not None:
             self.aero.step(self.data)
         else:
             mujoco.mj_step(self.model, self.data)
