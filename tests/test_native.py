@@ -215,3 +215,18 @@ def test_the_vehicles_smaller_shedding_buffer_gives_the_same_flight():
         hb.reset(CMD, position=(0.0, 0.0, 0.3))
         hb.fly(1500)  # 10 strokes
     assert np.array_equal(big.data.qpos, small.data.qpos)
+
+
+def test_the_native_hold_and_release_fly_as_the_python_ones():
+    out = []
+    for engine in ("python", "native"):
+        hb = Hummingbird("robot", engine=engine)
+        hb.reset(CMD, position=(0.0, 0.0, 0.3), velocity=(0.05, 0.0, 0.0))
+        hb.hold(3, CMD.frequency, velocity=np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        held = hb.data.qpos[:7].copy()
+        hb.release(velocity=(0.05, 0.0, 0.0))
+        hb.fly(600)
+        out.append((held, hb.data.qpos.copy(), hb.data.qvel.copy()))
+    (h0, q0, v0), (h1, q1, v1) = out
+    assert np.array_equal(h0, h1) and np.array_equal(q0, q1) and np.array_equal(v0, v1)
+    assert h0[2] == 0.3  # held where it started

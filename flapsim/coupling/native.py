@@ -23,7 +23,7 @@ Where things live:
   many MjData at once, in threads; ``mj_copyData`` and ``mj_getState``/``mj_setState`` with
   ``mjSTATE_PLUGIN`` (part of ``mjSTATE_FULLPHYSICS``) copy it, and ``mujoco.rollout`` carries it.
 
-Build a model with :func:`prepare` (adds the plugin instance and the numeric to a spec), then bind it with
+Build a model with :func:`compile_model` (adds the plugin instance and the numeric to a spec), then bind it with
 :class:`NativeAerodynamics`, which fills the numeric.  The numpy/numba path of
 :class:`flapsim.coupling.Aerodynamics` stays the reference (tested equal).
 """
@@ -44,7 +44,7 @@ from numba.extending import intrinsic
 from . import fastpath
 from .mjlayout import LayoutError, offsets
 
-__all__ = ["PLUGIN", "NUMERIC", "available", "prepare", "NativeAerodynamics", "NativeUnavailable", "S"]
+__all__ = ["PLUGIN", "NUMERIC", "available", "register", "compile_model", "NativeAerodynamics", "NativeUnavailable", "S"]
 
 PLUGIN = "flapsim.aero"
 NUMERIC = "flapsim.native"
@@ -57,8 +57,10 @@ S = {name: i for i, name in enumerate((
     "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0",
     "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
     "lift_impulse", "work", "accum_t", "fingerprint", "first",
+    "hold", "hold_qadr", "hold_vadr", *(f"hold_q{i}" for i in range(7)), *(f"hold_v{i}" for i in range(6)),
 ))}
-NS = 32  # header size
+NS = 64  # header size
+assert len(S) <= NS
 #: Error bits in S["error"] (the first failure's bits; its time in S["error_t"]).
 ERR_KINEMATICS, ERR_LOADS = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
 #: The state changed after this step's loads were computed (an mj_forward, then a new qpos/qvel, then mj_step).
@@ -72,8 +74,10 @@ C = {name: i for i, name in enumerate((
     "off_state", "nwstate", "off_reset", "nreset", "supply",
 ))}
 NC = 32
-# the slots as module constants (numba reads those, not dicts): C_MAGIC, C_NSTATE, ...
-globals().update({"C_" + _k.upper(): _v for _k, _v in C.items()})
+# the slots as module constants (numba reads those, not dicts)
+(C_MAGIC, C_VERSION, C_NSTATE, C_READY, C_NWINGS, C_NBODY, C_NV, C_NU, C_NSTAB, C_ROWS, C_COLS, C_OFF_LAYOUT,
+ C_OFF_STAB_DOFS, C_OFF_STAB_INERTIA, C_OFF_MOTORS, C_NMOTORS, C_OFF_CONST, C_NCONST, C_OFF_STATE, C_NWSTATE,
+ C_OFF_RESET, C_NRESET, C_SUPPLY) = range(len(C))
 
 
 class NativeUnavailable(RuntimeError):
@@ -109,238 +113,304 @@ def _f64(addr, n):
     return numba.carray(_f64p(addr), n)
 
 
-# ---- the callbacks --------------------------------------------------------------------------------------
-
 _lock = threading.Lock()
 _registered = {}
 
 
-def _build():
+# ---- the callbacks --------------------------------------------------------------------------------------
+# The kernels are module-level and cached on disk (numba cache=True): only the five thin cfuncs that MuJoCo
+# calls are compiled per process (they close over the struct offsets, which the kernels take as ``O``).
+
+#: Positions in the offsets tuple O (see _offsets_tuple).
+(O_TIME, O_QACCW, O_PS, O_CTRL, O_QFRC, O_XFRC, O_XPOS, O_XMAT, O_XIPOS, O_SCOM, O_CVEL, O_QPOS, O_QVEL,
+ O_NNUM, O_NUMADR, O_NUMDATA, O_PSADR, O_H, O_ATTR, O_ATTRADR) = range(20)
+
+
+def _offsets_tuple() -> tuple:
     off = offsets()
     D, M, MS = off["data"], off["model"], off["model_size"]
-    D_TIME, D_QACCW, D_PS, D_CTRL, D_QFRC, D_XFRC = (D[k] for k in ("time", "qacc_warmstart", "plugin_state", "ctrl",
-                                                                  "qfrc_applied", "xfrc_applied"))
-    D_XPOS, D_XMAT, D_XIPOS, D_SCOM, D_CVEL = (D[k] for k in ("xpos", "xmat", "xipos", "subtree_com", "cvel"))
-    M_NNUM, M_NUMADR, M_NUMDATA, M_PSADR, M_H = (MS["nnumeric"], M["numeric_adr"], M["numeric_data"],
-                                                 M["plugin_stateadr"], M["timestep"])
-    NH, MAGIC_, NS_ = NC, MAGIC, NS
-    P_PENDING, P_HAVE, P_TPREV, P_STATUS, P_STEPS, P_ERR, P_ERRT = (S[k] for k in (
-        "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t"))
-    P_DRIVE, P_AMP, P_DIFF, P_BIAS, P_SPLIT, P_FREQ, P_T0 = (S[k] for k in (
-        "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0"))
-    P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
-    P_LIFT, P_WORK, P_ACCT, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "accum_t", "fingerprint",
-                                                                "first"))
-    ERR_STALE_ = ERR_STALE
-    BADK, BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+    return tuple(int(v) for v in (
+        D["time"], D["qacc_warmstart"], D["plugin_state"], D["ctrl"], D["qfrc_applied"], D["xfrc_applied"],
+        D["xpos"], D["xmat"], D["xipos"], D["subtree_com"], D["cvel"], D["qpos"], D["qvel"],
+        MS["nnumeric"], M["numeric_adr"], M["numeric_data"], M["plugin_stateadr"], M["timestep"], M["plugin_attr"],
+        M["plugin_attradr"]))
 
-    @numba.njit(nogil=True)
-    def constants_addr(m):
-        """Address of flapsim's numeric in the model (0 if none)."""
-        nnum = numba.carray(_i64p(m + M_NNUM), 1)[0]
-        if nnum <= 0:
-            return 0
-        adr = numba.carray(_i32p(_load_ptr(m + M_NUMADR)), nnum)
-        data = _load_ptr(m + M_NUMDATA)
-        for k in range(nnum):
-            a = data + 8 * adr[k]
-            head = _f64(a, 2)
-            if head[0] == MAGIC_:
-                return a
+
+(P_PENDING, P_HAVE, P_TPREV, P_STATUS, P_STEPS, P_ERR, P_ERRT, P_DRIVE, P_AMP, P_DIFF, P_BIAS, P_SPLIT, P_FREQ,
+ P_T0) = (S[k] for k in ("pending", "have_prev", "t_prev", "status", "steps", "error", "error_t", "drive", "amplitude",
+                         "differential", "bias", "split_cycle", "frequency", "t0"))
+P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
+P_LIFT, P_WORK, P_ACCT, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "accum_t", "fingerprint", "first"))
+P_HOLD, P_HQADR, P_HVADR, P_HQ, P_HV = S["hold"], S["hold_qadr"], S["hold_vadr"], S["hold_q0"], S["hold_v0"]
+_BADK, _BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+
+
+@numba.njit(nogil=True, cache=True)
+def _constants_addr(m, O):
+    """Address of flapsim's numeric in the model (0 if none)."""
+    nnum = numba.carray(_i64p(m + O[O_NNUM]), 1)[0]
+    if nnum <= 0:
         return 0
+    adr = numba.carray(_i32p(_load_ptr(m + O[O_NUMADR])), nnum)
+    data = _load_ptr(m + O[O_NUMDATA])
+    for k in range(nnum):
+        a = data + 8 * adr[k]
+        head = _f64(a, 2)
+        if head[0] == MAGIC:
+            return a
+    return 0
 
-    M_ATTR, M_ATTRADR = M["plugin_attr"], M["plugin_attradr"]
+
+@numba.njit(nogil=True, cache=True)
+def _nstate(m, instance, O):
+    """The instance's attribute ``nstate`` (decimal): MuJoCo asks while compiling, before the numeric is in."""
+    adr = numba.carray(_i32p(_load_ptr(m + O[O_ATTRADR])), instance + 1)[instance]
+    text = _load_ptr(m + O[O_ATTR]) + adr
+    n = 0
+    for i in range(12):
+        ch = numba.carray(_u8p(text + i), 1)[0]
+        if ch < 48 or ch > 57:
+            break
+        n = 10 * n + (ch - 48)
+    return n
+
+
+@numba.njit(nogil=True, cache=True)
+def _reset_wings(c, st):
+    """The stabiliser's torque and every wing's state to their initial values (the header kept)."""
+    so, n = int(c[C_OFF_STATE]), int(c[C_NWSTATE])
+    for i in range(NS, so + n):
+        st[i] = 0.0
+    ro, nr = int(c[C_OFF_RESET]), int(c[C_NRESET])
+    for j in range(nr):  # theta_min = +inf, theta_max = -inf of each wing
+        st[so + int(c[ro + 2 * j])] = math.inf
+        st[so + int(c[ro + 2 * j + 1])] = -math.inf
+
+
+@numba.njit(nogil=True, cache=True)
+def _reset(m, state, data, instance, O):
+    """mj_resetData: everything to zero (no drive, no wind), the wings to their initial state."""
+    a = _constants_addr(m, O)
+    if a == 0 or state == 0:
+        return
+    c = _f64(a, NC)
+    if c[C_READY] == 0.0:
+        return
+    c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
+    st = _f64(state, int(c[C_NSTATE]))
+    for i in range(NS):
+        st[i] = 0.0
+    _reset_wings(c, st)
+
+
+@numba.njit(nogil=True, cache=True)
+def _fingerprint(c, d, nbody, O):
+    """A weighted sum of the wing bodies' positions and velocities: what this step's loads were computed from."""
+    xpos = _f64(_load_ptr(d + O[O_XPOS]), 3 * nbody)
+    cvel = _f64(_load_ptr(d + O[O_CVEL]), 6 * nbody)
+    lo, cols = int(c[C_OFF_LAYOUT]), int(c[C_COLS])
+    f = 0.0
+    for k in range(int(c[C_NWINGS])):
+        b = int(c[lo + k * cols + 6])
+        for j in range(6):
+            f += (j + 1.0 + 7.0 * k) * cvel[6 * b + j] + (j + 2.0 + 7.0 * k) * xpos[3 * b + j % 3]
+    return f
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def _waveform(amp, split, bias, f, tp, supply):
+    sigma = split
+    T = 1.0 / f
+    if tp < sigma * T:
+        u = amp * math.cos(math.pi * f * tp / sigma)
+    else:
+        u = amp * math.cos((2.0 * math.pi * f * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
+    return min(max(u + bias, -supply), supply)
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
+def _step(m, d, instance, O):
+    a = _constants_addr(m, O)
+    if a == 0:
+        return
+    c = _f64(a, NC)
+    if c[C_READY] == 0.0:
+        return  # prepared but not bound yet: apply nothing
+    c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
+    psadr = numba.carray(_i32p(_load_ptr(m + O[O_PSADR])), instance + 1)[instance]
+    st = _f64(_load_ptr(d + O[O_PS]) + 8 * psadr, int(c[C_NSTATE]))
+    t = numba.carray(_f64p(d + O[O_TIME]), 1)[0]
+    nbody = int(c[C_NBODY])
+    if st[P_PENDING] != 0.0:  # this step's loads and controls are written
+        if t != st[P_TPREV] or _fingerprint(c, d, nbody, O) == st[P_FINGER]:
+            return  # an RK4 stage (those come at later times) or another mj_forward of the same state
+        # the state was changed after the mj_forward that computed this step's loads
+        if st[P_FIRST] == 0.0:  # they are stale: said by check(), not applied silently
+            if st[P_ERR] == 0.0:
+                st[P_ERRT] = t
+            st[P_ERR] = float(int(st[P_ERR]) | ERR_STALE)
+            return
+        st[P_HAVE] = 0.0  # the first step from the initial state: computed again, exactly, from the new one
+    h = numba.carray(_f64p(m + O[O_H]), 1)[0]
+    have = st[P_HAVE] != 0.0
+    if have and t < st[P_TPREV] - (1e-9 * h + 1e-12 * abs(t)):
+        have = False  # time went back without the plugin state (a user's restore): start afresh
+    if not have:  # the first step: from the initial state, whenever (and whether) the reset ran
+        _reset_wings(c, st)
+        for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK, P_ACCT):
+            st[k] = 0.0
+    nv = int(c[C_NV])
+    dt = t - st[P_TPREV] if have else 0.0
+    # the drive: the robot's voltage waveform (drive.waveform), held over the step
+    if st[P_DRIVE] == DRIVE_VOLTAGE:
+        nu = int(c[C_NU])
+        ctrl = _f64(_load_ptr(d + O[O_CTRL]), nu)
+        mo = int(c[C_OFF_MOTORS])
+        f = st[P_FREQ]
+        T = 1.0 / f
+        tp = (t - st[P_T0]) % T
+        A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
+        ctrl[int(c[mo])] = _waveform(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
+        ctrl[int(c[mo + 1])] = _waveform(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
+    # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
+    wind = np.empty(3)
+    g0, gd = st[P_GT0], st[P_GDUR]
+    up = 0.0
+    if gd > 0.0 and g0 < t < g0 + gd:
+        edge = min(0.1, gd / 4.0)
+        up = min(1.0, (t - g0) / edge, (g0 + gd - t) / edge)
+        up = 0.5 - 0.5 * math.cos(math.pi * up)
+    for k in range(3):
+        wind[k] = st[P_WIND + k] + (st[P_GUST + k] * up if up != 0.0 else 0.0)
+    xpos = _f64(_load_ptr(d + O[O_XPOS]), 3 * nbody).reshape((nbody, 3))
+    xmat = _f64(_load_ptr(d + O[O_XMAT]), 9 * nbody).reshape((nbody, 9))
+    cvel = _f64(_load_ptr(d + O[O_CVEL]), 6 * nbody).reshape((nbody, 6))
+    scom = _f64(_load_ptr(d + O[O_SCOM]), 3 * nbody).reshape((nbody, 3))
+    xipos = _f64(_load_ptr(d + O[O_XIPOS]), 3 * nbody).reshape((nbody, 3))
+    xfrc = _f64(_load_ptr(d + O[O_XFRC]), 6 * nbody).reshape((nbody, 6))
+    qaccw = _f64(_load_ptr(d + O[O_QACCW]), nv)
+    qfrc = _f64(_load_ptr(d + O[O_QFRC]), nv)
+    nstab = int(c[C_NSTAB])
+    sd = c[int(c[C_OFF_STAB_DOFS]):int(c[C_OFF_STAB_DOFS]) + nstab]
+    stab_dofs = np.empty(nstab, dtype=np.int64)
+    for j in range(nstab):
+        stab_dofs[j] = int(sd[j])
+    stab_inertia = c[int(c[C_OFF_STAB_INERTIA]):int(c[C_OFF_STAB_INERTIA]) + nstab]
+    stab_torque = st[NS:NS + nstab]
+    nw, rows, cols = int(c[C_NWINGS]), int(c[C_ROWS]), int(c[C_COLS])
+    lo = int(c[C_OFF_LAYOUT])
+    layout = np.empty((rows, cols), dtype=np.int64)
+    for r in range(rows):
+        for q in range(cols):
+            layout[r, q] = int(c[lo + r * cols + q])
+    status = np.zeros(nw, dtype=np.int64)
+    co, so = int(c[C_OFF_CONST]), int(c[C_OFF_STATE])
+    cbuf = c[co:]
+    sbuf = st[so:so + int(c[C_NWSTATE])]
+    bits = fastpath.session_step(xpos, xmat, cvel, scom, xipos, xfrc, qaccw, qfrc, stab_dofs, stab_inertia,
+                                 stab_torque, have, wind, dt, cbuf, sbuf, layout, status)
+    # what the runner reads between native stretches: vertical aerodynamic impulse and work on the wings
+    lift = 0.0
+    work = 0.0
+    for k in range(nw):
+        b = layout[k, 6]
+        root = layout[k, 7]
+        lift += xfrc[b, 2]
+        wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        rx, ry, rz = xipos[b, 0] - scom[root, 0], xipos[b, 1] - scom[root, 1], xipos[b, 2] - scom[root, 2]
+        vx = cvel[b, 3] + wy * rz - wz * ry
+        vy = cvel[b, 4] + wz * rx - wx * rz
+        vz = cvel[b, 5] + wx * ry - wy * rx
+        work += (xfrc[b, 0] * vx + xfrc[b, 1] * vy + xfrc[b, 2] * vz
+                 + xfrc[b, 3] * wx + xfrc[b, 4] * wy + xfrc[b, 5] * wz) * h
+    st[P_LIFT] += lift * h
+    st[P_WORK] += work
+    st[P_ACCT] += h
+    if (bits & (_BADK | _BADL)) != 0 and st[P_ERR] == 0.0:
+        st[P_ERR] = float(bits & (_BADK | _BADL))
+        st[P_ERRT] = t
+    st[P_STATUS] = float(int(st[P_STATUS]) | bits)
+    st[P_STEPS] += 1.0
+    st[P_TPREV] = t
+    st[P_HAVE] = 1.0
+    st[P_FINGER] = _fingerprint(c, d, nbody, O)
+    st[P_FIRST] = 0.0 if have else 1.0
+    st[P_PENDING] = 1.0
+
+
+@numba.njit(nogil=True, cache=True)
+def _advance(m, d, instance, O):
+    """After the integration: the step is done; a held free body is put back (NativeAerodynamics.hold)."""
+    a = _constants_addr(m, O)
+    if a == 0:
+        return
+    c = _f64(a, NC)
+    psadr = numba.carray(_i32p(_load_ptr(m + O[O_PSADR])), instance + 1)[instance]
+    st = _f64(_load_ptr(d + O[O_PS]) + 8 * psadr, int(c[C_NSTATE]))
+    st[P_PENDING] = 0.0
+    if st[P_HOLD] != 0.0:
+        qa, va = int(st[P_HQADR]), int(st[P_HVADR])
+        qpos = _f64(_load_ptr(d + O[O_QPOS]), qa + 7)
+        qvel = _f64(_load_ptr(d + O[O_QVEL]), va + 6)
+        for k in range(7):
+            qpos[qa + k] = st[P_HQ + k]
+        for k in range(6):
+            qvel[va + k] = st[P_HV + k]
+
+
+N_OFFSETS = 20
+
+
+# The entry points, cached on disk like the kernels; ``optr`` is the address of this process's offsets (int64).
+@numba.cfunc(types.int32(types.intp, types.int32, types.intp), nogil=True, cache=True)
+def _nstate_entry(m, instance, optr):
+    return _nstate(m, instance, numba.carray(_i64p(optr), N_OFFSETS))
+
+
+@numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
+def _reset_entry(m, state, data, instance, optr):
+    _reset(m, state, data, instance, numba.carray(_i64p(optr), N_OFFSETS))
+
+
+@numba.cfunc(types.void(types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
+def _compute_entry(m, d, instance, optr):
+    _step(m, d, instance, numba.carray(_i64p(optr), N_OFFSETS))
+
+
+@numba.cfunc(types.void(types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
+def _advance_entry(m, d, instance, optr):
+    _advance(m, d, instance, numba.carray(_i64p(optr), N_OFFSETS))
+
+
+def _build():
+    """The callbacks MuJoCo calls: thin cfuncs (compiled per process, in milliseconds) that pass this process's
+    struct offsets to the cached entry points through a pointer call (so that no kernel is linked again)."""
+    offs = np.array(_offsets_tuple(), dtype=np.int64)
+    optr = offs.ctypes.data
+    nstate_c, reset_c, compute_c, advance_c = (f.ctypes for f in (_nstate_entry, _reset_entry, _compute_entry,
+                                                                  _advance_entry))
 
     @numba.cfunc(types.int32(types.intp, types.int32))
     def nstate(m, instance):
-        """The instance's attribute ``nstate`` (decimal): MuJoCo asks while compiling, before the numeric is in."""
-        adr = numba.carray(_i32p(_load_ptr(m + M_ATTRADR)), instance + 1)[instance]
-        text = _load_ptr(m + M_ATTR) + adr
-        n = 0
-        for i in range(12):
-            ch = numba.carray(_u8p(text + i), 1)[0]
-            if ch < 48 or ch > 57:
-                break
-            n = 10 * n + (ch - 48)
-        return n
+        return nstate_c(m, instance, optr)
 
     @numba.cfunc(types.int32(types.intp, types.intp, types.int32))
     def init(m, d, instance):
         return 0
 
-    @numba.njit(nogil=True)
-    def reset_wings(c, st):
-        """The stabiliser's torque and every wing's state to their initial values (the header kept)."""
-        so, n = int(c[C_OFF_STATE]), int(c[C_NWSTATE])
-        for i in range(NS_, so + n):
-            st[i] = 0.0
-        ro, nr = int(c[C_OFF_RESET]), int(c[C_NRESET])
-        for j in range(nr):  # theta_min = +inf, theta_max = -inf of each wing
-            st[so + int(c[ro + 2 * j])] = math.inf
-            st[so + int(c[ro + 2 * j + 1])] = -math.inf
-
     @numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32))
     def reset(m, state, data, instance):
-        """mj_resetData: everything to zero (no drive, no wind), the wings to their initial state."""
-        a = constants_addr(m)
-        if a == 0 or state == 0:
-            return
-        c = _f64(a, NH)
-        if c[C_READY] == 0.0:
-            return
-        c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
-        st = _f64(state, int(c[C_NSTATE]))
-        for i in range(NS_):
-            st[i] = 0.0
-        reset_wings(c, st)
-
-    @numba.njit(nogil=True)
-    def fingerprint(c, d, nbody):
-        """A weighted sum of the wing bodies' positions and velocities: what this step's loads were computed from."""
-        xpos = _f64(_load_ptr(d + D_XPOS), 3 * nbody)
-        cvel = _f64(_load_ptr(d + D_CVEL), 6 * nbody)
-        lo, cols = int(c[C_OFF_LAYOUT]), int(c[C_COLS])
-        f = 0.0
-        for k in range(int(c[C_NWINGS])):
-            b = int(c[lo + k * cols + 6])
-            for j in range(6):
-                f += (j + 1.0 + 7.0 * k) * cvel[6 * b + j] + (j + 2.0 + 7.0 * k) * xpos[3 * b + j % 3]
-        return f
-
-    @numba.njit(nogil=True, error_model="numpy")
-    def waveform(amp, split, bias, f, tp, supply):
-        sigma = split
-        T = 1.0 / f
-        if tp < sigma * T:
-            u = amp * math.cos(math.pi * f * tp / sigma)
-        else:
-            u = amp * math.cos((2.0 * math.pi * f * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
-        return min(max(u + bias, -supply), supply)
-
-    @numba.njit(nogil=True, error_model="numpy")
-    def step(m, d, instance):
-        a = constants_addr(m)
-        if a == 0:
-            return
-        c = _f64(a, NH)
-        if c[C_READY] == 0.0:
-            return  # prepared but not bound yet: apply nothing
-        c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
-        psadr = numba.carray(_i32p(_load_ptr(m + M_PSADR)), instance + 1)[instance]
-        st = _f64(_load_ptr(d + D_PS) + 8 * psadr, int(c[C_NSTATE]))
-        t = numba.carray(_f64p(d + D_TIME), 1)[0]
-        nbody = int(c[C_NBODY])
-        if st[P_PENDING] != 0.0:  # this step's loads and controls are written
-            if t != st[P_TPREV] or fingerprint(c, d, nbody) == st[P_FINGER]:
-                return  # an RK4 stage (those come at later times) or another mj_forward of the same state
-            # the state was changed after the mj_forward that computed this step's loads
-            if st[P_FIRST] == 0.0:  # they are stale: said by check(), not applied silently
-                if st[P_ERR] == 0.0:
-                    st[P_ERRT] = t
-                st[P_ERR] = float(int(st[P_ERR]) | ERR_STALE_)
-                return
-            st[P_HAVE] = 0.0  # the first step from the initial state: computed again, exactly, from the new one
-        h = numba.carray(_f64p(m + M_H), 1)[0]
-        have = st[P_HAVE] != 0.0
-        if have and t < st[P_TPREV] - (1e-9 * h + 1e-12 * abs(t)):
-            have = False  # time went back without the plugin state (a user's restore): start afresh
-        if not have:  # the first step: from the initial state, whenever (and whether) the reset ran
-            reset_wings(c, st)
-            for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK, P_ACCT):
-                st[k] = 0.0
-        nv = int(c[C_NV])
-        dt = t - st[P_TPREV] if have else 0.0
-        # the drive: the robot's voltage waveform (drive.waveform), held over the step
-        if st[P_DRIVE] == DRIVE_VOLTAGE:
-            nu = int(c[C_NU])
-            ctrl = _f64(_load_ptr(d + D_CTRL), nu)
-            mo = int(c[C_OFF_MOTORS])
-            f = st[P_FREQ]
-            T = 1.0 / f
-            tp = (t - st[P_T0]) % T
-            A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
-            ctrl[int(c[mo])] = waveform(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
-            ctrl[int(c[mo + 1])] = waveform(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
-        # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
-        wind = np.empty(3)
-        g0, gd = st[P_GT0], st[P_GDUR]
-        up = 0.0
-        if gd > 0.0 and g0 < t < g0 + gd:
-            edge = min(0.1, gd / 4.0)
-            up = min(1.0, (t - g0) / edge, (g0 + gd - t) / edge)
-            up = 0.5 - 0.5 * math.cos(math.pi * up)
-        for k in range(3):
-            wind[k] = st[P_WIND + k] + (st[P_GUST + k] * up if up != 0.0 else 0.0)
-        xpos = _f64(_load_ptr(d + D_XPOS), 3 * nbody).reshape((nbody, 3))
-        xmat = _f64(_load_ptr(d + D_XMAT), 9 * nbody).reshape((nbody, 9))
-        cvel = _f64(_load_ptr(d + D_CVEL), 6 * nbody).reshape((nbody, 6))
-        scom = _f64(_load_ptr(d + D_SCOM), 3 * nbody).reshape((nbody, 3))
-        xipos = _f64(_load_ptr(d + D_XIPOS), 3 * nbody).reshape((nbody, 3))
-        xfrc = _f64(_load_ptr(d + D_XFRC), 6 * nbody).reshape((nbody, 6))
-        qaccw = _f64(_load_ptr(d + D_QACCW), nv)
-        qfrc = _f64(_load_ptr(d + D_QFRC), nv)
-        nstab = int(c[C_NSTAB])
-        sd = c[int(c[C_OFF_STAB_DOFS]):int(c[C_OFF_STAB_DOFS]) + nstab]
-        stab_dofs = np.empty(nstab, dtype=np.int64)
-        for j in range(nstab):
-            stab_dofs[j] = int(sd[j])
-        stab_inertia = c[int(c[C_OFF_STAB_INERTIA]):int(c[C_OFF_STAB_INERTIA]) + nstab]
-        stab_torque = st[NS_:NS_ + nstab]
-        nw, rows, cols = int(c[C_NWINGS]), int(c[C_ROWS]), int(c[C_COLS])
-        lo = int(c[C_OFF_LAYOUT])
-        layout = np.empty((rows, cols), dtype=np.int64)
-        for r in range(rows):
-            for q in range(cols):
-                layout[r, q] = int(c[lo + r * cols + q])
-        status = np.zeros(nw, dtype=np.int64)
-        co, so = int(c[C_OFF_CONST]), int(c[C_OFF_STATE])
-        cbuf = c[co:]
-        sbuf = st[so:so + int(c[C_NWSTATE])]
-        bits = fastpath.session_step(xpos, xmat, cvel, scom, xipos, xfrc, qaccw, qfrc, stab_dofs, stab_inertia,
-                                     stab_torque, have, wind, dt, cbuf, sbuf, layout, status)
-        # what the runner reads between native stretches: vertical aerodynamic impulse and work on the wings
-        lift = 0.0
-        work = 0.0
-        for k in range(nw):
-            b = layout[k, 6]
-            root = layout[k, 7]
-            lift += xfrc[b, 2]
-            wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-            rx, ry, rz = xipos[b, 0] - scom[root, 0], xipos[b, 1] - scom[root, 1], xipos[b, 2] - scom[root, 2]
-            vx = cvel[b, 3] + wy * rz - wz * ry
-            vy = cvel[b, 4] + wz * rx - wx * rz
-            vz = cvel[b, 5] + wx * ry - wy * rx
-            work += (xfrc[b, 0] * vx + xfrc[b, 1] * vy + xfrc[b, 2] * vz
-                     + xfrc[b, 3] * wx + xfrc[b, 4] * wy + xfrc[b, 5] * wz) * h
-        st[P_LIFT] += lift * h
-        st[P_WORK] += work
-        st[P_ACCT] += h
-        if (bits & (BADK | BADL)) != 0 and st[P_ERR] == 0.0:
-            st[P_ERR] = float(bits & (BADK | BADL))
-            st[P_ERRT] = t
-        st[P_STATUS] = float(int(st[P_STATUS]) | bits)
-        st[P_STEPS] += 1.0
-        st[P_TPREV] = t
-        st[P_HAVE] = 1.0
-        st[P_FINGER] = fingerprint(c, d, nbody)
-        st[P_FIRST] = 0.0 if have else 1.0
-        st[P_PENDING] = 1.0
+        reset_c(m, state, data, instance, optr)
 
     @numba.cfunc(types.void(types.intp, types.intp, types.int32, types.int32))
     def compute(m, d, instance, capability):
-        step(m, d, instance)
+        compute_c(m, d, instance, optr)
 
     @numba.cfunc(types.void(types.intp, types.intp, types.int32))
     def advance(m, d, instance):
-        a = constants_addr(m)
-        if a == 0:
-            return
-        c = _f64(a, NH)
-        psadr = numba.carray(_i32p(_load_ptr(m + M_PSADR)), instance + 1)[instance]
-        st = _f64(_load_ptr(d + D_PS) + 8 * psadr, int(c[C_NSTATE]))
-        st[P_PENDING] = 0.0
+        advance_c(m, d, instance, optr)
 
-    return {"nstate": nstate, "init": init, "reset": reset, "compute": compute, "advance": advance}
+    return {"nstate": nstate, "init": init, "reset": reset, "compute": compute, "advance": advance, "_offsets": offs}
 
 
 class _mjpPlugin(ctypes.Structure):
@@ -385,7 +455,8 @@ def register() -> None:
         attrs = (ctypes.c_char_p * 1)(b"nstate")
         plug.nattribute, plug.attributes = 1, ctypes.cast(attrs, ctypes.POINTER(ctypes.c_char_p))
         for name, f in fns.items():
-            setattr(plug, name, f.address)
+            if not name.startswith("_"):
+                setattr(plug, name, f.address)
         lib.mjp_registerPlugin.argtypes = [ctypes.c_void_p]
         slot = lib.mjp_registerPlugin(ctypes.byref(plug))
         if slot < 0:
@@ -400,18 +471,6 @@ def available() -> bool:
     except NativeUnavailable:
         return False
     return True
-
-
-def prepare(spec: mujoco.MjSpec, sizes: dict) -> None:
-    """Add the plugin instance and the constants numeric (zeros until bound) to ``spec``, in place.
-
-    ``sizes``: ``{"nconst": total numeric length, "nstate": plugin state length}`` (from :func:`sizes_for`).
-    """
-    register()
-    head = np.zeros(sizes["nconst"])
-    head[C["magic"]], head[C["version"]], head[C["nstate"]] = MAGIC, VERSION, sizes["nstate"]
-    spec.add_numeric(name=NUMERIC, data=head.tolist())
-    spec.add_plugin(name="flapsim_aero", plugin_name=PLUGIN, active=True)
 
 
 def _pack(aero, model) -> tuple[np.ndarray, int]:
@@ -543,6 +602,25 @@ class NativeAerodynamics:
             raise ValueError(f"wind: steady and gust must be three finite m/s each, start and duration finite "
                              f"(duration >= 0), got {steady!r}, {gust!r}, {start!r}, {duration!r}")
         st[S["wind_x"]:S["gust_duration"] + 1] = vals
+
+    def hold(self, data: mujoco.MjData, joint: int, qpos=None, qvel=None) -> None:
+        """Hold free joint ``joint`` of ``data`` at ``qpos`` (7) and ``qvel`` (6; default its current ones) after
+        every step, inside MuJoCo (as setting them from Python after each ``mj_step`` would); see :meth:`free`."""
+        m = self.model
+        if int(m.jnt_type[joint]) != int(mujoco.mjtJoint.mjJNT_FREE):
+            raise ValueError(f"hold: joint {joint} is not a free joint")
+        qa, va = int(m.jnt_qposadr[joint]), int(m.jnt_dofadr[joint])
+        q = data.qpos[qa:qa + 7] if qpos is None else np.asarray(qpos, dtype=float)
+        v = data.qvel[va:va + 6] if qvel is None else np.asarray(qvel, dtype=float)
+        st = self.state(data)
+        st[S["hold_qadr"]], st[S["hold_vadr"]] = qa, va
+        st[S["hold_q0"]:S["hold_q0"] + 7] = q
+        st[S["hold_v0"]:S["hold_v0"] + 6] = v
+        st[S["hold"]] = 1.0
+
+    def free(self, data: mujoco.MjData) -> None:
+        """End :meth:`hold`."""
+        self.state(data)[S["hold"]] = 0.0
 
     def check(self, data: mujoco.MjData) -> None:
         """Raise the error of the steps since the last check: a non-finite wing load or kinematics

@@ -229,12 +229,13 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 worst_margin = min(worst_margin, hb.joint_limit_margin())
             mujoco.mj_step(m, d)
             if native is not None:  # the plugin's running sums: the wings' vertical impulse and their work
-                hb.after_step()
                 beat_sum += (nst[lift_i] - lift_prev) / h
                 power -= nst[work_i] - work_prev
                 lift_prev, work_prev = nst[lift_i], nst[work_i]
-            if not np.all(np.isfinite(d.qpos)):
-                raise FloatingPointError(f"the simulation diverged at t = {d.time:.4f} s")
+            if tick or i == n - 1:  # (errors are kept until asked for: checked at the controller's rate)
+                hb.after_step()
+                if not np.all(np.isfinite(d.qpos)):
+                    raise FloatingPointError(f"the simulation diverged at t = {d.time:.4f} s")
             if progress and time.perf_counter() - last_print > 0.5 and sim_s > 3:
                 last_print = time.perf_counter()
                 print(_progress_bar((i + 1) / n, last_print - wall0), end="", file=sys.stderr, flush=True)

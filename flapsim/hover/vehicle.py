@@ -252,6 +252,7 @@ class Hummingbird:
                 for side in SIDES:
                     m.geom_fluid[m.geom(f"wing_{side}").id, 0] = 1.0  # fluidshape="ellipsoid", default coefficients
         self.torso = m.body(TORSO).id
+        self._free_joint = int(m.body_jntadr[self.torso])
         self.mass = float(m.body_subtreemass[self.torso])
         self.weight = self.mass * float(np.linalg.norm(m.opt.gravity))
         self._sensor = {n: (int(m.sensor(n).adr[0]), int(m.sensor(n).dim[0]))
@@ -330,16 +331,28 @@ class Hummingbird:
         release(self.model, self.data, velocity, angular_velocity)
 
     def hold(self, beats: float, frequency: float, velocity=None) -> None:
-        """Flap ``beats`` wingbeats (at ``frequency`` Hz) with the body held; see :func:`flap_held`."""
-        flap_held(self.step, self.data, int(round(beats / frequency / self.model.opt.timestep)), velocity)
+        """Flap ``beats`` wingbeats (at ``frequency`` Hz) with the body held; see :func:`flap_held` (on the
+        native engine MuJoCo holds it, inside one ``mj_step(nstep)``: the same steps)."""
+        steps = int(round(beats / frequency / self.model.opt.timestep))
+        if self.native is None:
+            flap_held(self.step, self.data, steps, velocity)
+            return
+        d = self.data
+        v = np.zeros(6) if velocity is None else np.asarray(velocity, dtype=float)
+        self.native.hold(d, self._free_joint, d.qpos[:7].copy(), v)
+        try:
+            self.fly(steps)
+        finally:
+            self.native.free(d)
 
     def drive(self):
         """Set the controls at the current time: every servo's from the pattern (returns the targets), or the
-        motors' voltages (returns them, V)."""
+        motors' voltages (returns them, V); on the native engine only the pattern's clock (returns None)."""
+        if self.native is not None:  # the plugin writes the voltages inside mj_step; the pattern keeps the phase
+            self.pattern._t = float(self.data.time)
+            return None
         targets = self.pattern(self.data.time)
-        if self.native is not None:
-            pass  # the plugin writes the same voltages inside mj_step
-        elif self.servos is None:
+        if self.servos is None:
             self.data.ctrl[self._motors] = targets
         else:
             drive(self.servos, self.data, targets)
