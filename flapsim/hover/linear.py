@@ -30,6 +30,7 @@ import math
 import mujoco
 import numpy as np
 
+from . import batch
 from .trim import Trim
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
@@ -250,38 +251,42 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
     vehicle.hold(settle, command.frequency)
     vehicle.release(velocity=dx[3:6], angular_velocity=dx[9:12])
     x0 = _state(vehicle, R_trim)
-    for _ in range(int(round(beats / command.frequency / m.opt.timestep))):
-        vehicle.step()
+    vehicle.fly(int(round(beats / command.frequency / m.opt.timestep)))
     return x0, _state(vehicle, R_trim)
 
 
-def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None) -> LinearModel:
-    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + k) + 1 runs
-    for the k inputs of the trim's command type (6 wingbeat inputs; the robot's 4 voltage inputs)."""
+def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None,
+              threads: int | None = None) -> LinearModel:
+    """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + k) runs
+    for the k inputs of the trim's command type (6 wingbeat inputs; the robot's 4 voltage inputs), flown at
+    once in ``threads`` threads on the native engine (:func:`flapsim.hover.batch.run`; the same result)."""
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
     ctype = type(trim.command)
     inputs, units, input_steps = tuple(ctype.LIMITS), ctype.UNITS, ctype.FD_STEPS
     n, k = len(STATES), len(inputs)
-    X0p, X0m, XTp, XTm = (np.zeros((n, n)) for _ in range(4))
+    # the 2 (n + k) flights, independent: flown at once on forks of the vehicle (flapsim.hover.batch)
+    jobs = []
     for j, step in enumerate(STATE_STEPS):
-        if progress:
-            progress(f"linearise: state {STATES[j]} +-{step:g} {STATE_UNITS[j]}")
-        for sign, X0, XT in ((1, X0p, XTp), (-1, X0m, XTm)):
+        for sign in (1, -1):
             dx = np.zeros(n)
             dx[j] = sign * step
-            X0[:, j], XT[:, j] = _fly(vehicle, trim, trim.command, dx, beats, settle)
+            jobs.append((trim.command, dx))
+    for name, step in zip(inputs, input_steps):
+        for sign in (1, -1):
+            jobs.append((trim.command.changed(**{name: sign * step}), np.zeros(n)))
+    if progress:
+        progress(f"linearise: {len(jobs)} flights of {settle} + {beats} wingbeats (states +- "
+                 + ", ".join(f"{s:g} {u}" for s, u in zip(STATE_STEPS, STATE_UNITS)) + "; inputs +- "
+                 + ", ".join(f"{s:g} {u}" for s, u in zip(input_steps, units)) + ")")
+    flown = batch.run(vehicle, lambda v, job: _fly(v, trim, job[0], job[1], beats, settle), jobs, threads=threads)
+    X0p, X0m, XTp, XTm = (np.zeros((n, n)) for _ in range(4))
+    for j in range(n):
+        (X0p[:, j], XTp[:, j]), (X0m[:, j], XTm[:, j]) = flown[2 * j], flown[2 * j + 1]
     Phi = (XTp - XTm) @ np.linalg.inv(X0p - X0m)  # from the measured starts: exact for any start offsets
     Gamma = np.zeros((n, k))
-    ref0, refT = _fly(vehicle, trim, trim.command, np.zeros(n), beats, settle)
-    for j, (name, step) in enumerate(zip(inputs, input_steps)):
-        if progress:
-            progress(f"linearise: input {name} +-{step:g} {units[j]}")
-        runs = []
-        for sign in (1, -1):
-            cmd = trim.command.changed(**{name: sign * step})
-            runs.append(_fly(vehicle, trim, cmd, np.zeros(n), beats, settle))
-        (x0p, xTp), (x0m, xTm) = runs
+    for j, step in enumerate(input_steps):
+        (x0p, xTp), (x0m, xTm) = flown[2 * n + 2 * j], flown[2 * n + 2 * j + 1]
         # remove the part due to any difference in the measured starts
         Gamma[:, j] = ((xTp - xTm) - Phi @ (x0p - x0m)) / (2 * step)
     T = beats / trim.command.frequency

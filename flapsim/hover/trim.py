@@ -20,6 +20,7 @@ import math
 import mujoco
 import numpy as np
 
+from . import batch
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
 
@@ -148,10 +149,10 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
     weight = vehicle.weight
     evals = 0
 
-    def residual(c, p):
+    def residual(c, p, v=vehicle):
         nonlocal evals
         evals += 1
-        w = mean_wrench(vehicle, c, body_pitch=p, beats=beats, settle=settle)
+        w = mean_wrench(v, c, body_pitch=p, beats=beats, settle=settle)
         if progress:
             unit = "rad" if isinstance(c, WingbeatCommand) else "V"
             progress(f"trim: amplitude {c.amplitude:.4f} {unit}, bias {c.bias:+.4f} {unit}, body pitch "
@@ -167,10 +168,13 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
         if np.all(np.abs(r) < tol_force):
             break
         J = np.empty((3, 3))
+        jobs = []
         for k in range(3):
             xk = x.copy()
             xk[k] += steps[k]
-            _, rk = residual(_with(cmd, amplitude=xk[0], bias=xk[1]), xk[2])
+            jobs.append((_with(cmd, amplitude=xk[0], bias=xk[1]), xk[2]))
+        # the three evaluations are independent: flown at once (flapsim.hover.batch; the same numbers)
+        for k, (_, rk) in enumerate(batch.run(vehicle, lambda v, job: residual(job[0], job[1], v), jobs)):
             J[:, k] = (rk - r) / steps[k]
         dx = np.linalg.solve(J, -r)
         scale = min(1.0, float(np.min(max_step / np.maximum(np.abs(dx), 1e-12))))  # no step beyond max_step
@@ -228,12 +232,11 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
                                         max_iter=max_iter, progress=progress)
         evals += n
     # control derivatives at trim, body held (without its response inside the window): one-sided differences
-    held = mean_wrench(vehicle, cmd, body_pitch=pitch, beats=beats, settle=settle, free=False)
-    evals += 1
+    cmds = [cmd] + [_with(cmd, **{name: getattr(cmd, name) + _steps(cmd)[name]}) for name in INPUTS]
+    held, *moved = batch.run(vehicle, lambda v, c: mean_wrench(v, c, body_pitch=pitch, beats=beats, settle=settle,
+                                                               free=False), cmds)
+    evals += len(cmds)
     D = np.empty((4, 4))
-    for k, (name, step) in enumerate((n, _steps(cmd)[n]) for n in INPUTS):
-        wk = mean_wrench(vehicle, _with(cmd, **{name: getattr(cmd, name) + step}), body_pitch=pitch, beats=beats,
-                         settle=settle, free=False)
-        evals += 1
-        D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / step
+    for k, (name, wk) in enumerate(zip(INPUTS, moved)):
+        D[:, k] = (wk[[2, 3, 4, 5]] - held[[2, 3, 4, 5]]) / _steps(cmd)[name]
     return Trim(cmd, pitch, wrench, D, vehicle.weight, beats, evals)

@@ -5,6 +5,7 @@ All model names live here (the vehicle's constants).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import re
 
@@ -325,6 +326,19 @@ class Hummingbird:
         if self.aero is not None:
             self.aero.reset()
         mujoco.mj_forward(m, d)
+
+    def fork(self) -> "Hummingbird":
+        """Another simulation of this vehicle: the same model and native step, its own MjData and drive.
+
+        Forks fly in threads at once (``mj_step`` releases the GIL; see :mod:`flapsim.hover.batch`).  Only on
+        the native engine: the Python step's wake belongs to its one Aerodynamics."""
+        if self.native is None:
+            raise ValueError("fork() needs the native engine (engine='native'): the Python step carries one "
+                             "simulation's wake")
+        new = copy.copy(self)
+        new.data = mujoco.MjData(self.model)
+        new.pattern = None
+        return new
 
     def release(self, velocity=(0.0, 0.0, 0.0), angular_velocity=(0.0, 0.0, 0.0)) -> None:
         """Free the held body momentum-consistently; see :func:`release`."""
