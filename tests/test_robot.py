@@ -5,6 +5,7 @@ flappy/envs/config/mav_config_list.json entry 0 (stroke-plane offset, shoulder w
 flappy/envs/fwmav/fwmav.py (the motor law), flappy/envs/controllers/arc_xy_arc_z.py (the thrust fit).
 """
 
+import dataclasses
 import math
 
 import mujoco
@@ -146,3 +147,18 @@ def test_randomised_robots_have_flappys_spread_and_each_seed_its_own():
     assert c.model.actuator_gainprm[act, 0] == pytest.approx(N * ETA * K_T / (R_OHM * r), rel=1e-4)
     with pytest.raises(ValueError, match="draws robots"):
         Hummingbird("actuated", randomize=1)
+
+
+def test_a_randomised_robots_trim_nulls_its_roll_moment_with_the_differential():
+    """Its two sides differ (spring, mid-stroke, stops, resistance): at zero differential its roll moment is
+    not zero, and the trim solves for the differential that nulls it (to the trim's moment tolerance)."""
+    from flapsim.hover import trim
+    from flapsim.hover.vehicle import Hummingbird
+
+    hb = Hummingbird("robot", randomize=7)
+    tr = trim.solve(hb)
+    tol = trim.trim_tolerance(hb) * hb.weight * 0.01  # N m, as the trim's moment residuals
+    assert abs(tr.residual[3]) < tol and abs(tr.residual[4]) < tol
+    assert abs(tr.command.differential) > 0.1  # V: it took a differential
+    at_zero = trim.mean_wrench(hb, dataclasses.replace(tr.command, differential=0.0), body_pitch=tr.body_pitch)
+    assert abs(at_zero[3]) > 10 * tol  # without it, the roll moment is far outside the tolerance

@@ -141,13 +141,21 @@ def _steps(cmd) -> dict:
 
 
 def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: int, settle: int, tol_force: float,
-            max_iter: int, progress) -> tuple:
-    """Newton's method on (amplitude, bias, body pitch) for zero mean F_z - weight, F_x and M_y.
+            max_iter: int, progress, asymmetric: bool = False) -> tuple:
+    """Newton's method on (amplitude, bias, body pitch) for zero mean F_z - weight, F_x and M_y; with
+    ``asymmetric`` (a vehicle whose two sides differ: a randomised robot) also on the differential for zero
+    M_x.  (A symmetric vehicle's roll moment is zero at zero differential by its symmetry.)  The yaw moment is
+    left to the controller: the split cycle's yaw authority is small (on randomised robots the yaw moment
+    of their asymmetry can lie beyond what the split cycle's limits give), and it is reported in the
+    residual.
 
     Returns ``(command, body pitch, wrench, evaluations)``; raises :class:`TrimError` if it does not converge.
     """
     weight = vehicle.weight
     evals = 0
+    names = ("amplitude", "bias") + (("differential",) if asymmetric else ())
+    rows = [2, 0, 4] + ([3] if asymmetric else [])  # net F_z, F_x, M_y (, M_x)
+    scale_r = np.array([weight, weight, weight * 0.01] + [weight * 0.01] * (len(rows) - 3))
 
     def residual(c, p, v=vehicle):
         nonlocal evals
@@ -155,25 +163,33 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
         w = mean_wrench(v, c, body_pitch=p, beats=beats, settle=settle)
         if progress:
             unit = "rad" if isinstance(c, WingbeatCommand) else "V"
+            extra = f", differential {c.differential:+.4f} {unit} -> M_x {w[3]:+.3e} N m" if asymmetric else ""
             progress(f"trim: amplitude {c.amplitude:.4f} {unit}, bias {c.bias:+.4f} {unit}, body pitch "
-                     f"{math.degrees(p):+.2f} deg -> F_z {w[2]:+.5f} N, F_x {w[0]:+.5f} N, M_y {w[4]:+.3e} N m")
-        return w, np.array([w[2] / weight, w[0] / weight, w[4] / (weight * 0.01)])
+                     f"{math.degrees(p):+.2f} deg -> F_z {w[2]:+.5f} N, F_x {w[0]:+.5f} N, M_y {w[4]:+.3e} N m"
+                     + extra)
+        return w, np.array([w[k] for k in rows]) / scale_r  # (the mean wrench includes gravity)
 
-    x = np.array([cmd.amplitude, cmd.bias, pitch])
+    def command_at(x):
+        return _with(cmd, **{n: float(x[i]) for i, n in enumerate(names)})
+
+    x = np.array([getattr(cmd, n) for n in names] + [pitch])
+    ip = len(names)  # the body pitch's index in x
     st = _steps(cmd)
-    steps = np.array([st["amplitude"], st["bias"], 0.02])
-    max_step = np.array([type(cmd).TRIM_MAX_STEP] * 2 + [0.2])
+    steps = np.array([st[n] for n in names] + [0.02])
+    lim = type(cmd).TRIM_MAX_STEP
+    max_step = np.array([lim if n in ("amplitude", "bias") else lim / 4 for n in names] + [0.2])
     wrench, r = residual(cmd, pitch)
     for _ in range(max_iter):
         if np.all(np.abs(r) < tol_force):
             break
-        J = np.empty((3, 3))
+        m = len(x)
+        J = np.empty((m, m))
         jobs = []
-        for k in range(3):
+        for k in range(m):
             xk = x.copy()
             xk[k] += steps[k]
-            jobs.append((_with(cmd, amplitude=xk[0], bias=xk[1]), xk[2]))
-        # the three evaluations are independent: flown at once (flapsim.hover.batch; the same numbers)
+            jobs.append((command_at(xk), xk[ip]))
+        # the evaluations are independent: flown at once (flapsim.hover.batch; the same numbers)
         for k, (_, rk) in enumerate(batch.run(vehicle, lambda v, job: residual(job[0], job[1], v), jobs)):
             J[:, k] = (rk - r) / steps[k]
         dx = np.linalg.solve(J, -r)
@@ -182,9 +198,9 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
         # the step is large, as for the passive hinge), else halve it, at most four times
         for _ in range(5):
             x_try = x + scale * dx
-            c_try = _with(cmd, amplitude=float(x_try[0]), bias=float(x_try[1]))
-            x_try[0], x_try[1] = c_try.amplitude, c_try.bias
-            w_try, r_try = residual(c_try, float(x_try[2]))
+            c_try = command_at(x_try)
+            x_try[:ip] = [getattr(c_try, n) for n in names]
+            w_try, r_try = residual(c_try, float(x_try[ip]))
             if np.linalg.norm(r_try) < np.linalg.norm(r):
                 break
             scale *= 0.5
@@ -192,9 +208,11 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
     if not np.all(np.abs(r) < 10 * tol_force):
         raise TrimError(
             f"no hover trim within the wingbeat limits after {max_iter} Newton steps: amplitude "
-            f"{cmd.amplitude:.3f} rad, bias {cmd.bias:+.3f} rad, body pitch {math.degrees(x[2]):+.1f} deg leave "
-            f"F_z {wrench[2]:+.4f} N, F_x {wrench[0]:+.4f} N, M_y {wrench[4]:+.2e} N m (weight {weight:.4f} N)")
-    return cmd, float(x[2]), wrench, evals
+            f"{cmd.amplitude:.3f}, bias {cmd.bias:+.3f}, differential {cmd.differential:+.3f}, split "
+            f"{cmd.split_cycle:+.3f}, body pitch {math.degrees(x[ip]):+.1f} deg leave F_z {wrench[2]:+.4f} N, "
+            f"F_x {wrench[0]:+.4f} N, M_x {wrench[3]:+.2e}, M_y {wrench[4]:+.2e}, M_z {wrench[5]:+.2e} N m "
+            f"(weight {weight:.4f} N)")
+    return cmd, float(x[ip]), wrench, evals
 
 
 #: Relative force tolerance of the trim, per command type.  The robot's per-wingbeat lift wanders by about
@@ -229,7 +247,8 @@ def solve(vehicle: Hummingbird, *, start: WingbeatCommand | None = None, beats: 
     cmd, pitch, evals = start, 0.0, 0
     for s in ((1, settle) if settle > 1 else (settle,)):  # continuation in the wake's development
         cmd, pitch, wrench, n = _newton(vehicle, cmd, pitch, beats=beats, settle=s, tol_force=tol_force,
-                                        max_iter=max_iter, progress=progress)
+                                        max_iter=max_iter, progress=progress,
+                                        asymmetric=getattr(vehicle, "drawn", None) is not None)
         evals += n
     # control derivatives at trim, body held (without its response inside the window): one-sided differences
     cmds = [cmd] + [_with(cmd, **{name: getattr(cmd, name) + _steps(cmd)[name]}) for name in INPUTS]
