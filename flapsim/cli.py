@@ -441,7 +441,7 @@ def main(argv=None) -> int:
                    help="the vehicle (default: the scenario's variant, the robot unless it says otherwise); actuated "
                         "and passive are the idealised servo-driven vehicles")
     h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
-                   help="the controller (default: the scenario's controller_kind, cascaded unless it says lqr)")
+                   help="the controller (default: the scenario's controller_kind; auto: lqr on the robot, cascaded on the idealised variants)")
     h.set_defaults(func=cmd_hover)
     mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes", formatter_class=_Help,
                        epilog='examples: flapsim modes; flapsim modes --variant actuated --json')

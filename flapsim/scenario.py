@@ -22,7 +22,9 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     position_m = [0.0, 0.0, 0.3]
     yaw_deg = 0.0
 
-    controller_kind = "cascaded"  # or "lqr": LQR on the linear model from full simulations
+    controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
+                                  # (default): lqr for the robot (the cascaded controller rocks behind its
+                                  # sensors), cascaded for the idealised variants
 
     [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
     rate_hz = 68.0
@@ -44,8 +46,8 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
 
     [sensors]
     kind = "auto"                 # "robot": Flappy's (mocap 200 Hz, 30 ms late; IMU 1 kHz, gyro bias, with a
-                                  # delay-compensating attitude estimator); "ideal"; "auto" (default): ideal for
-                                  # now (the controllers do not yet hold the robot behind its own sensors);
+                                  # delay-compensating attitude estimator); "ideal"; "auto" (default): the
+                                  # robot's on the robot, ideal on the idealised variants;
                                   # the four below add to "ideal" only
     position_noise_m = 0.0
     attitude_noise_rad = 0.0
@@ -152,7 +154,7 @@ class Scenario:
     setpoint_position: tuple = (0.0, 0.0, 0.3)
     setpoint_yaw_deg: float = 0.0
     gains: dict = dataclasses.field(default_factory=dict)
-    controller_kind: str = "cascaded"
+    controller_kind: str = "auto"
     lqr: dict = dataclasses.field(default_factory=dict)
     sensors: str = "auto"
     randomize_vehicle: bool = False
@@ -169,6 +171,22 @@ class Scenario:
     settle_after_s: float = 1.0
     settle_band_m: float = 0.05
     events: tuple = ()
+
+    @property
+    def controller(self) -> str:
+        """The controller that flies: ``controller_kind``, with "auto" resolved (lqr on the robot, whose
+        cascaded controller rocks behind the robot's sensors; cascaded on the idealised variants)."""
+        if self.controller_kind != "auto":
+            return self.controller_kind
+        return "lqr" if self.variant == "robot" and self.sensor_kind == "robot" else "cascaded"
+
+    @property
+    def sensor_kind(self) -> str:
+        """``sensors`` with "auto" resolved: the robot's sensors on the robot, ideal ones on the idealised
+        variants."""
+        if self.sensors != "auto":
+            return self.sensors
+        return "robot" if self.variant == "robot" else "ideal"
 
     def aero_config(self) -> AeroConfig:
         return AeroConfig(components=Components.only(*self.components), kutta_fraction=self.kutta_fraction)
@@ -188,7 +206,7 @@ class Scenario:
 _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_loop_after_s", "rrd_every", "hold_beats",
         "randomize_vehicle", "start", "setpoint",
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
-CONTROLLER_KINDS = ("cascaded", "lqr")
+CONTROLLER_KINDS = ("auto", "cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
 _LQR_RANGES.update(rate_hz=(1.0, 1000.0), input_fraction=(1e-4, 10.0), reference_hz=(0.0, 100.0))
 

@@ -181,6 +181,17 @@ def test_a_sixty_second_hover_stays_level_and_its_lift_periodic():
     assert np.mean(tenths) == pytest.approx(weight, rel=0.02)
 
 
+def test_the_default_is_the_robot_behind_its_own_sensors_on_lqr_within_its_supply(flown):
+    """Issue 12's acceptance applies to this default: the robot, its sensors (30 ms late motion capture, noisy
+    IMU with a bias), LQR; the waveform's peak voltage never beyond the 18 V supply in any scenario."""
+    for name, r in flown.items():
+        s = r.summary
+        assert (s["variant"], s["sensors"]) == ("robot", "robot"), name
+        if name != "open_loop":
+            assert s["controller"] == "LQRHover", name
+        assert s["peak_motor_voltage_V"] <= s["supply_V"], name
+
+
 def test_tilt_and_push_recover_within_5_cm_in_1_5_s(flown):
     for name, t_event in (("tilt", 0.0), ("push", 0.5)):
         s = flown[name].summary

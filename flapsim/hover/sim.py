@@ -13,6 +13,7 @@ import numpy as np
 from ..aero import AeroConfig
 from . import trim as trim_mod
 from .control import CascadedHover, HoverGains, OpenLoop, Sensors, Setpoint
+from .drive import SUPPLY_V, VoltageCommand
 from .vehicle import Hummingbird
 
 __all__ = ["HoverResult", "run", "trim_for"]
@@ -62,7 +63,7 @@ def make_controller(scenario, mass: float, progress=None):
 
         return FreezeAfter(make_controller(dataclasses.replace(sc, open_loop=False), mass, progress),
                            sc.open_loop_after_s)
-    if sc.controller_kind == "lqr":
+    if sc.controller == "lqr":
         from .linear import LQRHover, LQRWeights
 
         return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights(**sc.lqr))
@@ -121,9 +122,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
         controller = make_controller(sc, hb.mass, progress=say)
-    # "auto" is ideal for now: the cascaded controller does not yet hold the robot behind its own sensors
-    kind = "ideal" if sc.sensors == "auto" else sc.sensors
-    if kind == "robot":
+    if sc.sensor_kind == "robot":
         sensors = Sensors.robot(seed=sc.seed)
     else:
         sensors = Sensors.ideal(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
@@ -270,11 +269,17 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "trim": tr.as_dict(),
         "open_loop": bool(sc.open_loop),
         "controller": type(controller).__name__,
+        "sensors": sc.sensor_kind,
         "controller_updates_per_wingbeat": per_beat,
         # spread of the wingbeat phase (in update periods) at which the controller ran: 0 = locked to the beat
         "controller_phase_spread": float(np.ptp(np.mod(np.array(update_phases) * per_beat, 1.0)))
         if update_phases else 0.0,
     }
+    if isinstance(start_cmd, VoltageCommand) and rows_cmd:
+        # the waveform's peak before the supply clips it: amplitude +- differential, plus the bias (V)
+        C = np.array(rows_cmd)
+        summary["peak_motor_voltage_V"] = float(np.max(np.abs(C[:, 0]) + np.abs(C[:, 1]) + np.abs(C[:, 2])))
+        summary["supply_V"] = SUPPLY_V
     if sc.open_loop:
         tilt = np.array(rows_tilt)
         start = int(np.searchsorted(t_arr, sc.open_loop_after_s))  # from when the feedback stops
