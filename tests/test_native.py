@@ -230,3 +230,23 @@ def test_the_native_hold_and_release_fly_as_the_python_ones():
     (h0, q0, v0), (h1, q1, v1) = out
     assert np.array_equal(h0, h1) and np.array_equal(q0, q1) and np.array_equal(v0, v1)
     assert h0[2] == 0.3  # held where it started
+
+
+def test_a_timestep_changed_after_binding_is_flown_as_the_python_step_flies_it(robot):
+    _, m, na = robot
+    saved = m.opt.timestep
+    m.opt.timestep = 5e-5  # the viewer lets a user do this
+    try:
+        d = _start(m, na)
+        na.step(d, 1200)
+    finally:
+        m.opt.timestep = saved
+    hb = Hummingbird("robot", backend="compiled", engine="python")
+    hb.model.opt.timestep = 5e-5
+    hb.reset(CMD, position=(0.0, 0.0, 0.3))
+    for _ in range(1200):
+        hb.drive()
+        hb.aero.apply(hb.data)
+        mujoco.mj_step(hb.model, hb.data)
+    assert d.time == pytest.approx(hb.data.time, abs=1e-12)
+    assert np.max(np.abs(d.qpos - hb.data.qpos)) <= 1e-11

@@ -149,7 +149,7 @@ def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
     from flapsim.hover import sim
 
     path = tmp_path / "hover.rrd"
-    sc = dataclasses.replace(scenario.load("hover"), seconds=0.15)
+    sc = dataclasses.replace(scenario.load("hover"), seconds=0.15, controller_kind="cascaded")  # (its attitude error)
     r = sim.run(sc, rrd=path)
     temporal, paths = read(path)
     for p in ("/world/body", "/world/setpoint", "/world/body_path", "/plots/extra/wingbeat", "/plots/extra/position_m",
