@@ -46,3 +46,24 @@ def test_a_damaged_cache_file_is_ignored(tmp_path, monkeypatch):
     k = "ab" * 32
     (tmp_path / f"trim-{k[:32]}.json").write_text("{ not json")
     assert trim_cache.load(k, VoltageCommand) is None
+
+
+def test_a_cached_linear_model_is_the_identified_one_and_no_flight_runs(tmp_path, monkeypatch):
+    from flapsim.hover import linear
+
+    monkeypatch.setenv("FLAPSIM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(sim, "_TRIMS", {})
+    monkeypatch.setattr(sim, "_LINEAR", {})
+    first = sim.linear_for("robot", AeroConfig())
+    assert list(tmp_path.glob("linear-*.json"))
+    monkeypatch.setattr(sim, "_LINEAR", {})  # a new process, as it were
+
+    def no_flights(*a, **k):
+        raise AssertionError("the linear model was identified again")
+
+    monkeypatch.setattr(linear, "linearise", no_flights)
+    again = sim.linear_for("robot", AeroConfig())
+    for name in ("A", "B", "Phi", "Gamma"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    assert again.inputs == first.inputs and again.period == first.period
+    assert again.trim.command == first.trim.command

@@ -48,8 +48,19 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1):
 
     key = (variant, config, beats)
     if key not in _LINEAR:
-        _LINEAR[key] = linear.linearise(Hummingbird(variant, config=config), trim_for(variant, config, progress),
-                                        beats=beats, progress=progress)
+        from . import trim_cache
+
+        vehicle = Hummingbird(variant, config=config)
+        tr = trim_for(variant, config, progress)
+        k = trim_cache.key(vehicle.model, config, {"linear": True, "beats": beats, "settle": 6,
+                                                   "trim": tr.as_dict()})
+        lm = trim_cache.load_linear(k, tr)
+        if lm is None:
+            lm = linear.linearise(vehicle, tr, beats=beats, progress=progress)
+            trim_cache.store_linear(k, lm)
+        elif progress:
+            progress(f"linearise: from the cache ({trim_cache.cache_dir()})")
+        _LINEAR[key] = lm
     return _LINEAR[key]
 
 

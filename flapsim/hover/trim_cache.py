@@ -1,4 +1,5 @@
-"""The hover trim kept between runs: each run would otherwise spend 3-6 s trimming the same vehicle.
+"""The hover trim (and the linear model about it) kept between runs: each run would otherwise spend seconds
+trimming and identifying the same vehicle.
 
 A trim is stored as JSON under the user's cache directory, keyed by the SHA-256 of the compiled vehicle
 model (MuJoCo's binary MJB: every mass, joint, actuator and declaration, so a randomised robot is its own
@@ -22,7 +23,7 @@ import numpy as np
 from .. import __version__
 from .trim import Trim
 
-__all__ = ["cache_dir", "key", "load", "store"]
+__all__ = ["cache_dir", "key", "load", "store", "load_linear", "store_linear"]
 
 
 def cache_dir() -> Path | None:
@@ -93,6 +94,43 @@ def store(k: str, trim: Trim) -> Path | None:
         f = d / f"trim-{k[:32]}.json"
         tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
         tmp.write_text(json.dumps(data, indent=1))
+        os.replace(tmp, f)
+        return f
+    except OSError:
+        return None
+
+
+def load_linear(k: str, trim: Trim):
+    """The cached linear hover model (flapsim.hover.linear.LinearModel) of key ``k`` about ``trim``, or None."""
+    from .linear import LinearModel
+
+    d = cache_dir()
+    if d is None:
+        return None
+    try:
+        data = json.loads((d / f"linear-{k[:32]}.json").read_text())
+        if data.get("key") != k:
+            return None
+        return LinearModel(A=np.array(data["A"]), B=np.array(data["B"]), Phi=np.array(data["Phi"]),
+                           Gamma=np.array(data["Gamma"]), period=float(data["period"]), trim=trim,
+                           inputs=tuple(data["inputs"]), input_units=tuple(data["input_units"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def store_linear(k: str, lm) -> Path | None:
+    """Write linear model ``lm`` under key ``k`` (atomically); None when caching is off or not writable."""
+    d = cache_dir()
+    if d is None:
+        return None
+    data = {"key": k, "flapsim_version": __version__, "A": lm.A.tolist(), "B": lm.B.tolist(), "Phi": lm.Phi.tolist(),
+            "Gamma": lm.Gamma.tolist(), "period": lm.period, "inputs": list(lm.inputs),
+            "input_units": list(lm.input_units)}
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        f = d / f"linear-{k[:32]}.json"
+        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(data))
         os.replace(tmp, f)
         return f
     except OSError:
