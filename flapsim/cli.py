@@ -309,8 +309,27 @@ def cmd_hover(args) -> int:
     if args.rrd and (why := _bad_file(args.rrd)):
         print(f"flapsim hover: --rrd {args.rrd}: {why}", file=sys.stderr)
         return 2
+    from .viz.video import VideoError as VideoErrorType
+
+    video = None
+    if args.video:
+        from .viz.video import VideoError, check_path
+
+        try:
+            check_path(args.video)
+        except VideoError as exc:
+            print(f"flapsim hover: {exc}", file=sys.stderr)
+            return 2
+        if not (math.isfinite(args.video_slowdown) and args.video_slowdown > 0):
+            print(f"flapsim hover: --video-slowdown must be a positive number, got {args.video_slowdown}",
+                  file=sys.stderr)
+            return 2
+        video = {"path": args.video, "slowdown": args.video_slowdown}
     try:
-        res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json)
+        res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json, video=video)
+    except VideoErrorType as exc:
+        print(f"flapsim hover: {exc}", file=sys.stderr)
+        return 2
     except TrimError as exc:
         print(f"flapsim hover: the vehicle cannot be trimmed: {exc}", file=sys.stderr)
         return 1
@@ -344,7 +363,9 @@ def cmd_hover(args) -> int:
         else:
             print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl} "
                   "(log-linear fit from 1 to 30 deg)")
-    print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else ""))
+    print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else "")
+          + (f"; video: {s['video']['path']} ({s['video']['frames']} frames, {s['video']['slowdown']:g}x slower than "
+             "real time)" if "video" in s else ""))
     return 0
 
 
@@ -391,7 +412,13 @@ def _terminate(signum, frame):
 
 
 def main(argv=None) -> int:
+    import os
+
     from .kinematics import ROTATION_TIMINGS
+
+    # headless (no display): MuJoCo's offscreen renderer through EGL, unless the user chose a backend
+    if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        os.environ["MUJOCO_GL"] = "egl"
 
     p = argparse.ArgumentParser(prog="flapsim", description="The indicial-Polhamus aerodynamics in MuJoCo",
                                 epilog="examples: flapsim hover --rrd out/hover.rrd; flapsim robofly; "
@@ -431,12 +458,16 @@ def main(argv=None) -> int:
     r.add_argument("--strip-arrows", action="store_true", help="draw one force arrow per strip in the recording")
     r.set_defaults(func=cmd_robofly)
     h = sub.add_parser("hover", help="fly a hover scenario of the hummingbird robot in closed loop", formatter_class=_Help,
-                       epilog='examples: flapsim hover; flapsim hover tilt --json; flapsim hover push --variant actuated --controller lqr')
+                       epilog='examples: flapsim hover; flapsim hover tilt --json; flapsim hover push --variant actuated --controller lqr; flapsim hover --seconds 1 --video out/hover.mp4')
     h.add_argument("scenario", nargs="?", default="hover",
                    help="scenario name (hover, step, tilt, push, gust, open_loop, hover_passive) or a .toml path")
     h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
     h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
+    h.add_argument("--video", default=None, help="write an MP4 video of the flight (MuJoCo's offscreen renderer, "
+                   "the model's tracking camera; headless: MUJOCO_GL=egl is set when there is no display)")
+    h.add_argument("--video-slowdown", type=float, default=10.0,
+                   help="how many times slower than real time the video plays (the wingbeat at 34/N Hz)")
     h.add_argument("--variant", choices=["robot", "actuated", "passive"], default=None,
                    help="the vehicle (default: the scenario's variant, the robot unless it says otherwise); actuated "
                         "and passive are the idealised servo-driven vehicles")

@@ -118,8 +118,12 @@ def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
     return f"\r[{'#' * n}{'.' * (width - n)}] {100 * frac:5.1f} %  {wall:6.1f} s"
 
 
-def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, progress: bool = False) -> HoverResult:
-    """Fly ``scenario`` (a :class:`flapsim.scenario.Scenario`); see :mod:`flapsim.scenario` for its fields."""
+def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, progress: bool = False,
+        video: dict | None = None) -> HoverResult:
+    """Fly ``scenario`` (a :class:`flapsim.scenario.Scenario`); see :mod:`flapsim.scenario` for its fields.
+
+    ``video``: ``{"path": ".mp4 file", "slowdown": N, ...}`` (the keywords of
+    :class:`flapsim.viz.video.VideoWriter`) writes a video of the flight from the model's tracking camera."""
     sc = scenario
     sim_s = float(seconds if seconds is not None else sc.seconds)
     cfg = sc.aero_config()
@@ -150,6 +154,11 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every)
     m, d = hb.model, hb.data
     h = m.opt.timestep
+    writer = None
+    if video is not None:
+        from ..viz.video import VideoWriter
+
+        writer = VideoWriter(video["path"], m, **{k: v for k, v in video.items() if k != "path"})
     # as in the trim: the wings flap for whole wingbeats with the body held, so that the servos, the
     # passive hinges and the wake are on their periodic motion when the body is released
     hold_v = d.qvel[:6].copy()  # the scenario's start velocity, held while the wings settle
@@ -238,6 +247,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             if tick or i % 7 == 0:
                 worst_margin = min(worst_margin, hb.joint_limit_margin())
             mujoco.mj_step(m, d)
+            if writer is not None:
+                writer.maybe(d)
             if native is not None:  # the plugin's running sums: the wings' vertical impulse and their work
                 beat_sum += (nst[lift_i] - lift_prev) / h
                 power -= nst[work_i] - work_prev
@@ -252,6 +263,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     except BaseException:  # a failure or an interruption: the recording keeps what was logged, and is closed
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(d.time) - t0})
+        if writer is not None:
+            writer.close()  # the frames so far stay a playable video
         raise
     finally:
         if progress and sim_s > 3:
@@ -302,6 +315,9 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                       beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
     if recorder is not None:
         recorder.close(summary)
+    if writer is not None:
+        writer.close()
+        summary["video"] = {"path": str(writer.path), "frames": writer.frames, "slowdown": video.get("slowdown", 10.0)}
     return res
 
 
