@@ -325,8 +325,19 @@ def cmd_hover(args) -> int:
                   file=sys.stderr)
             return 2
         video = {"path": args.video, "slowdown": args.video_slowdown}
+    viewer = None
+    if getattr(args, "view", False):
+        if not (math.isfinite(args.slowdown) and args.slowdown > 0):
+            print(f"flapsim view: --slowdown must be a positive number, got {args.slowdown}", file=sys.stderr)
+            return 2
+        try:
+            launch = _viewer_launcher()
+        except RuntimeError as exc:
+            print(f"flapsim view: {exc}", file=sys.stderr)
+            return 2
+        viewer = {"launch": launch, "slowdown": args.slowdown}
     try:
-        res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json, video=video)
+        res = sim.run(sc, seconds=args.seconds, rrd=args.rrd, progress=not args.json, video=video, viewer=viewer)
     except VideoErrorType as exc:
         print(f"flapsim hover: {exc}", file=sys.stderr)
         return 2
@@ -363,10 +374,31 @@ def cmd_hover(args) -> int:
         else:
             print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl} "
                   "(log-linear fit from 1 to 30 deg)")
+    if s.get("viewer_closed_at_s") is not None:
+        print(f"viewer closed at t = {s['viewer_closed_at_s']:.3f} s: the run ended there")
     print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else "")
           + (f"; video: {s['video']['path']} ({s['video']['frames']} frames, {s['video']['slowdown']:g}x slower than "
              "real time)" if "video" in s else ""))
     return 0
+
+
+def _viewer_launcher():
+    """MuJoCo's passive viewer, or RuntimeError saying why it cannot open here."""
+    import os
+
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+        raise RuntimeError("the viewer needs a display (DISPLAY is not set); headless, write a video instead: "
+                           "flapsim hover --video out/hover.mp4")
+    if os.environ.get("MUJOCO_GL", "glfw").lower() not in ("glfw", ""):
+        raise RuntimeError(f"the viewer needs MUJOCO_GL=glfw (it is {os.environ['MUJOCO_GL']!r})")
+    import mujoco.viewer
+
+    return lambda m, d: mujoco.viewer.launch_passive(m, d)
+
+
+def cmd_view(args) -> int:
+    args.view, args.rrd, args.video, args.json = True, None, None, False
+    return cmd_hover(args)
 
 
 def cmd_modes(args) -> int:
@@ -474,6 +506,19 @@ def main(argv=None) -> int:
     h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
                    help="the controller (default: the scenario's controller_kind; auto: lqr on the robot, cascaded on the idealised variants)")
     h.set_defaults(func=cmd_hover)
+    v = sub.add_parser("view", help="fly a hover scenario in MuJoCo's passive viewer (needs a display)",
+                       formatter_class=_Help,
+                       epilog="examples: flapsim view; flapsim view tilt --slowdown 20; flapsim view push --variant actuated")
+    v.add_argument("scenario", nargs="?", default="hover",
+                   help="scenario name (hover, step, tilt, push, gust, open_loop, hover_passive) or a .toml path")
+    v.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
+    v.add_argument("--slowdown", type=float, default=10.0,
+                   help="how many times slower than real time it plays (the 34 Hz wingbeat at 34/N Hz; 1: real time)")
+    v.add_argument("--variant", choices=["robot", "actuated", "passive"], default=None,
+                   help="the vehicle (default: the scenario's variant)")
+    v.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
+                   help="the controller (default: the scenario's controller_kind)")
+    v.set_defaults(func=cmd_view)
     mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes", formatter_class=_Help,
                        epilog='examples: flapsim modes; flapsim modes --variant actuated --json')
     mo.add_argument("--variant", choices=["robot", "actuated", "passive"], default="robot",

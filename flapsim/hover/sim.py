@@ -119,11 +119,15 @@ def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
 
 
 def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, progress: bool = False,
-        video: dict | None = None) -> HoverResult:
+        video: dict | None = None, viewer: dict | None = None) -> HoverResult:
     """Fly ``scenario`` (a :class:`flapsim.scenario.Scenario`); see :mod:`flapsim.scenario` for its fields.
 
     ``video``: ``{"path": ".mp4 file", "slowdown": N, ...}`` (the keywords of
-    :class:`flapsim.viz.video.VideoWriter`) writes a video of the flight from the model's tracking camera."""
+    :class:`flapsim.viz.video.VideoWriter`) writes a video of the flight from the model's tracking camera.
+    ``viewer``: ``{"launch": f, "slowdown": N}`` shows the flight live: ``f(model, data)`` opens a viewer (as
+    ``mujoco.viewer.launch_passive`` does: ``sync()``, ``is_running()``, ``close()``), synced 60 times a second of
+    wall time and paced N times slower than real time; closing its window ends the run there (the summary's
+    ``viewer_closed_at_s``)."""
     sc = scenario
     sim_s = float(seconds if seconds is not None else sc.seconds)
     cfg = sc.aero_config()
@@ -154,6 +158,13 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every)
     m, d = hb.model, hb.data
     h = m.opt.timestep
+    handle = None
+    if viewer is not None:
+        handle = viewer["launch"](m, d)
+        slow = float(viewer.get("slowdown", 1.0))
+        sync_dt = 1.0 / (60.0 * slow)  # simulated seconds between syncs: 60 a second of wall time
+    next_sync = view_wall0 = view_t0 = None
+    closed_at = None
     writer = None
     if video is not None:
         from ..viz.video import VideoWriter
@@ -249,6 +260,17 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             mujoco.mj_step(m, d)
             if writer is not None:
                 writer.maybe(d)
+            if handle is not None and (next_sync is None or d.time >= next_sync - 1e-12):
+                if next_sync is None:
+                    next_sync, view_wall0, view_t0 = d.time, time.perf_counter(), float(d.time)
+                if not handle.is_running():  # the user closed the window: the run ends here
+                    closed_at = float(d.time) - t0
+                    break
+                handle.sync()
+                next_sync += sync_dt
+                lag = view_wall0 + (d.time - view_t0) * slow - time.perf_counter()
+                if lag > 0:
+                    time.sleep(lag)
             if native is not None:  # the plugin's running sums: the wings' vertical impulse and their work
                 beat_sum += (nst[lift_i] - lift_prev) / h
                 power -= nst[work_i] - work_prev
@@ -261,6 +283,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 last_print = time.perf_counter()
                 print(_progress_bar((i + 1) / n, last_print - wall0), end="", file=sys.stderr, flush=True)
     except BaseException:  # a failure or an interruption: the recording keeps what was logged, and is closed
+        if handle is not None:
+            handle.close()
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(d.time) - t0})
         if writer is not None:
@@ -315,6 +339,9 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                       beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
     if recorder is not None:
         recorder.close(summary)
+    if handle is not None:
+        handle.close()
+        summary["viewer_closed_at_s"] = closed_at
     if writer is not None:
         writer.close()
         summary["video"] = {"path": str(writer.path), "frames": writer.frames, "slowdown": video.get("slowdown", 10.0)}
