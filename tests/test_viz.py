@@ -175,3 +175,35 @@ def test_no_static_component_shadows_a_temporal_one(recorded):
             (static if ch.is_static else temporal).setdefault(ch.entity_path, set()).update(cols)
     for entity, cols in temporal.items():
         assert not (cols & static.get(entity, set())), entity
+
+
+def test_the_tip_path_of_a_stroke_is_the_logged_tips_and_flushes_follow_the_batch_not_the_reversals(tmp_path,
+                                                                                                       monkeypatch):
+    """Each flush adds chunks to the file's index, which Rerun keeps in memory until the file is closed: a flush
+    at every reversal (68 a second on the robot) grew the memory of a long recording without bound.  Flushes
+    now come every ``batch`` logged rows; a stroke's tip path still holds every logged tip of that stroke."""
+    import dataclasses
+
+    from flapsim import scenario
+    from flapsim.hover import sim
+    from flapsim.viz import recorder as R
+
+    flushes = []
+    orig = R.RerunRecorder.flush
+    monkeypatch.setattr(R.RerunRecorder, "flush", lambda self, final=False: (flushes.append(self._rows),
+                                                                              orig(self, final))[1])
+    path = tmp_path / "hover.rrd"
+    sc = dataclasses.replace(scenario.load("hover"), seconds=0.3)  # 3000 steps, 20 reversals, every step logged
+    sim.run(sc, rrd=path)
+    assert len([n for n in flushes if n]) <= 3000 // 1024 + 2
+    temporal, _ = read(path)
+    t_tip, tips = temporal["/world/tip/left"]
+    t_path, paths = temporal["/world/tip_path/left"]
+    assert len(t_path) >= 15  # one path per finished stroke
+    # a middle stroke's path: exactly the tips logged between its two reversals (and the one before, joining it)
+    order = np.argsort(t_path)
+    t0, t1 = t_path[order[5]], t_path[order[6]]
+    drawn = np.array(paths["LineStrips3D:strips"][order[6]][0])
+    logged = np.array([p[0] for tt, p in sorted(zip(t_tip, tips["Points3D:positions"])) if t0 <= tt < t1])
+    assert len(drawn) == len(logged) + 1 or len(drawn) == len(logged)
+    np.testing.assert_allclose(drawn[-len(logged):], logged, rtol=1e-5, atol=1e-7)

@@ -18,7 +18,8 @@ simulation) and writes an ``.rrd`` file that shows:
 * ``info`` (model, scenario, flapsim version) and, at the end, the summary.
 
 Values are buffered in numpy arrays and sent with ``send_columns`` every
-``batch`` (default 1024) logged steps and at every stroke reversal, followed by a flush: a run that fails or is killed
+``batch`` (default 1024) logged steps, followed by a flush (not at every stroke reversal: each flush adds chunks to the
+file's index, which Rerun keeps in memory until the file is closed): a run that fails or is killed
 leaves a readable file with everything up to the last flush.  Rerun is
 imported only when a recorder is made.
 """
@@ -103,6 +104,7 @@ class RerunRecorder:
         self.setup_s = 0.0  # seconds spent starting the recording (import, static scene)
         self._count = 0  # accepted steps seen
         self._rows = 0  # rows buffered
+        self._tip_from = 0  # buffered rows whose tips were drawn with the last reversal's stroke
         self._logged = 0
         self._closed = False
         self._extra: dict[str, list] = {}
@@ -364,15 +366,18 @@ class RerunRecorder:
     def _reversal(self, data) -> None:
         """Redraw the filaments (they have just dropped) and the finished stroke's tip path."""
         rr = self.rr
-        self.flush()  # so that the finished stroke's tips are all in
+        # the finished stroke's tips: those flushed since the last reversal and those still buffered (computed
+        # here, sent with their rows at the next flush: a flush at every reversal, 68 a second on the robot,
+        # made so many chunks that the file's index, kept in memory until it is closed, grew without bound)
+        n = self._rows
         self.rec.set_time("sim_time", duration=float(data.time))
-        for w in self.aero.wings:
-            tips = self._tips[w.name]
-            if tips:
-                path = np.concatenate(tips)
-                if len(path) > 1:
-                    self.rec.log(f"world/tip_path/{w.name}", rr.LineStrips3D([path], colors=[[60, 60, 200]]))
-                self._tips[w.name] = [path[-1:]]
+        for k, w in enumerate(self.aero.wings):
+            pending = self._tips_of(k, n)[self._tip_from:] if n > self._tip_from else np.zeros((0, 3))
+            tips = self._tips[w.name] + [pending]
+            path = np.concatenate(tips)
+            if len(path) > 1:
+                self.rec.log(f"world/tip_path/{w.name}", rr.LineStrips3D([path], colors=[[60, 60, 200]]))
+            self._tips[w.name] = [path[-1:]] if len(path) else []
             wake = w.state.wake
             if not wake.count:
                 continue
@@ -392,6 +397,7 @@ class RerunRecorder:
                     strips.append(pts)
                     colors.append([200, 60, 60] if wake.gamma[f, :, j].sum() > 0 else [60, 120, 200])
             self.rec.log(f"world/wake/{w.name}", rr.LineStrips3D(strips, colors=colors))
+        self._tip_from = n
 
     def flush(self, final: bool = False) -> None:
         """Send the buffered rows and flush them to the file (``final``: the paths are drawn whatever their age)."""
@@ -427,7 +433,7 @@ class RerunRecorder:
                      rr.Arrows3D.columns(origins=d["org"][:, c], vectors=d["vec"][:, c] * self.force_scale))
             tips = raw["frame"][:n, 5]
             send(f"world/tip/{w.name}", idx, rr.Points3D.columns(positions=tips))
-            self._tips[w.name].append(tips.copy())
+            self._tips[w.name].append(tips[self._tip_from:].copy())
             if self.strip_arrows:
                 ns = w.decl.wing.n_strips
                 tot = raw["arr"][:n, -1]
@@ -456,6 +462,7 @@ class RerunRecorder:
                 self._extra[name] = []
         self.rec.flush()
         self._rows = 0
+        self._tip_from = 0
         self._wall += time.perf_counter() - t0
 
     def _derive(self, k: int, n: int) -> dict:
