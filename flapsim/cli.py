@@ -426,6 +426,10 @@ def cmd_tune(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import main as bench_main
 
+    if args.repeats < 1 or args.steps < 10:
+        print(f"flapsim bench: --repeats must be >= 1 and --steps >= 10, got {args.repeats} and {args.steps}",
+              file=sys.stderr)
+        return 2
     return bench_main(args)
 
 

@@ -349,3 +349,42 @@ def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path):
     assert "interrupted" in err and "Traceback" not in err
     ok = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True, env=env, timeout=120)
     assert ok.returncode == 0, ok.stdout + ok.stderr
+
+
+# -- a battery of command-line and scenario-file faults: each a named one-line error, exit 2, before any work ----
+_BAD_SCENARIOS = {
+    "unknown_key.toml": ('name = "x"\nbogus_key = 3\n', "unknown key(s) ['bogus_key']"),
+    "seconds_text.toml": ('name = "x"\nseconds = "six"\n', "seconds must be a number"),
+    "gust_two.toml": ('name = "x"\n[wind]\ngust_m_s = [1.0, 2.0]\n', "wind.gust_m_s must be a list of three"),
+    "controller.toml": ('name = "x"\ncontroller_kind = "pid"\n', "controller_kind must be one of"),
+    "sensors.toml": ('name = "x"\n[sensors]\nkind = "lidar"\n', "sensors.kind must be"),
+    "nan_start.toml": ('name = "x"\n[start]\nposition_m = [0.0, 0.0, nan]\n', "start.position_m values must lie"),
+}
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["hover", "--seconds", "-1"], "--seconds must lie in (0, 600]"),
+    (["hover", "--seconds", "nan"], "--seconds must lie in (0, 600]"),
+    (["hover", "--seconds", "1000"], "--seconds must lie in (0, 600]"),
+    (["hover", "no_such_scenario"], "no scenario file"),
+    (["hover", "--variant", "bogus"], "invalid choice: 'bogus'"),
+    (["hover", "--video", "out.avi"], "ending in .mp4"),
+    (["hover", "--video", "{tmp}/v.mp4", "--video-slowdown", "0"], "--video-slowdown must be a positive number"),
+    (["view", "--slowdown", "-1"], "--slowdown must be a positive number"),
+    (["robofly", "--cycles", "0"], "--cycles must be a positive number"),
+    (["robofly", "--timestep", "0"], "--timestep must be a finite positive number"),
+    (["modes", "--beats", "0"], "--beats must be an integer >= 1"),
+    (["bench", "--repeats", "0"], "--repeats must be >= 1"),
+] + [(["hover", "{tmp}/" + name], says) for name, (_, says) in _BAD_SCENARIOS.items()])
+def test_cli_and_scenario_faults_are_named_errors_before_any_work(tmp_path, argv, says):
+    import subprocess
+    import sys
+
+    for name, (text, _) in _BAD_SCENARIOS.items():
+        (tmp_path / name).write_text(text)
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    r = subprocess.run([sys.executable, "-m", "flapsim", *argv], capture_output=True, text=True, timeout=120,
+                       cwd=tmp_path)
+    assert r.returncode == 2, (r.returncode, r.stderr[-500:])
+    assert says in r.stderr and "Traceback" not in r.stderr
+    assert "trim:" not in r.stderr and not r.stdout.strip()  # nothing flown, no figures printed
