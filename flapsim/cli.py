@@ -309,6 +309,20 @@ def cmd_hover(args) -> int:
     if args.rrd and (why := _bad_file(args.rrd)):
         print(f"flapsim hover: --rrd {args.rrd}: {why}", file=sys.stderr)
         return 2
+    if getattr(args, "rrd_every", None) is not None:
+        sc = dataclasses.replace(sc, rrd_every=args.rrd_every)
+    if getattr(args, "plot", None):
+        if Path(args.plot).suffix.lower() not in (".png", ".pdf", ".svg"):
+            print(f"flapsim hover: --plot {args.plot}: give a .png, .pdf or .svg file", file=sys.stderr)
+            return 2
+        if why := _bad_file(args.plot):
+            print(f"flapsim hover: --plot {args.plot}: {why}", file=sys.stderr)
+            return 2
+        import importlib.util
+
+        if importlib.util.find_spec("matplotlib") is None:  # checked before the flight
+            print('flapsim hover: --plot needs matplotlib: pip install "flapsim[plot]"', file=sys.stderr)
+            return 2
     from .viz.video import VideoError as VideoErrorType
 
     video = None
@@ -348,6 +362,14 @@ def cmd_hover(args) -> int:
         print(f"flapsim hover: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     s = res.summary
+    if getattr(args, "plot", None):
+        from .viz.figures import FigureError, hover_figure
+
+        try:
+            s["figure"] = str(hover_figure(res, args.plot, title=f"{sc.name}: {sc.description}"))
+        except FigureError as exc:
+            print(f"flapsim hover: {exc}", file=sys.stderr)
+            return 1
     if args.json:
         print(json.dumps(s, indent=2, allow_nan=False))
         return 0
@@ -374,6 +396,8 @@ def cmd_hover(args) -> int:
         else:
             print(f"open loop: the {g['mode']} motion grows fastest; amplitude doubling time {dbl} "
                   "(log-linear fit from 1 to 30 deg)")
+    if "figure" in s:
+        print(f"figure: {s['figure']}")
     if s.get("viewer_closed_at_s") is not None:
         print(f"viewer closed at t = {s['viewer_closed_at_s']:.3f} s: the run ended there")
     print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else "")
@@ -397,7 +421,7 @@ def _viewer_launcher():
 
 
 def cmd_view(args) -> int:
-    args.view, args.rrd, args.video, args.json = True, None, None, False
+    args.view, args.rrd, args.video, args.json, args.plot, args.rrd_every = True, None, None, False, None, None
     return cmd_hover(args)
 
 
@@ -500,6 +524,10 @@ def main(argv=None) -> int:
     h.add_argument("--seconds", type=float, default=None, help="simulated time, s (default: the scenario's)")
     h.add_argument("--json", action="store_true", help="print one JSON object with the summary")
     h.add_argument("--rrd", default=None, help="write a Rerun recording of the run to this .rrd file")
+    h.add_argument("--rrd-every", type=int, default=None,
+                   help="with --rrd: log every N-th step (default: the scenario's rrd_every, 10)")
+    h.add_argument("--plot", default=None, help="write a figure of the run (position, attitude, command against "
+                   "time) to this .png/.pdf/.svg file (needs matplotlib)")
     h.add_argument("--video", default=None, help="write an MP4 video of the flight (MuJoCo's offscreen renderer, "
                    "the model's tracking camera; headless: MUJOCO_GL=egl is set when there is no display)")
     h.add_argument("--video-slowdown", type=float, default=10.0,
@@ -562,7 +590,7 @@ def main(argv=None) -> int:
         p.error("--cycles must be a positive number")
     if not -1.0 <= getattr(args, "start_phase", 0.0) <= 1.0:
         p.error("--start-phase must lie in [-1, 1] (cycles)")
-    if getattr(args, "rrd_every", 1) < 1:
+    if (getattr(args, "rrd_every", 1) or 1) < 1:
         p.error("--rrd-every must be an integer >= 1")
     if getattr(args, "timestep", None) is not None and not (math.isfinite(args.timestep) and args.timestep > 0):
         p.error("--timestep must be a finite positive number of seconds")

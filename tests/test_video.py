@@ -34,3 +34,32 @@ def test_a_bad_video_path_is_refused_before_any_flight(tmp_path, name, why):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and why in r.stderr and "Traceback" not in r.stderr
     assert "trim:" not in r.stderr  # refused before the trim
+
+
+def test_hover_plot_writes_the_figure_of_the_run(tmp_path):
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "hover.png"
+    r = subprocess.run([sys.executable, "-m", "flapsim", "hover", "--seconds", "0.2", "--plot", str(path), "--json"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert json.loads(r.stdout)["figure"] == str(path)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000
+
+
+def test_hover_rrd_every_overrides_the_scenarios(tmp_path):
+    from rerun.chunk import RrdReader
+
+    counts = {}
+    for every in (5, 50):
+        path = tmp_path / f"h{every}.rrd"
+        r = subprocess.run([sys.executable, "-m", "flapsim", "hover", "--seconds", "0.1", "--rrd", str(path),
+                            "--rrd-every", str(every), "--json"], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        rows = 0
+        for ch in RrdReader(str(path)).stream():
+            if ch.entity_path == "/plots/left/lift":
+                rows += ch.to_record_batch().num_rows
+        counts[every] = rows
+    # the held settling beats and the 0.1 s flight (2765 steps): every 5th and every 50th, plus the stroke
+    # reversals (about 34) that are always logged; the scenario's own every 10 would give about 310
+    assert 545 <= counts[5] <= 600 and 70 <= counts[50] <= 110
