@@ -155,7 +155,14 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     if rrd is not None:
         from ..viz.recorder import RerunRecorder
 
-        recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every)
+        recorder = RerunRecorder(rrd, hb.aero, model_file=str(hb.model_file), scenario=sc.as_dict(), every=sc.rrd_every,
+                                 extra_views={"centre of mass and setpoint (m)": ["position_m", "setpoint_m"],
+                                              "position error (m)": ["position_error_m"],
+                                              "attitude (deg)": ["attitude_deg"],
+                                              f"command ({', '.join(type(tr.command).UNITS[:4])})": ["wingbeat"],
+                                              # (the cascaded controller's own attitude error, if it flies)
+                                              **({"attitude error (rad)": ["attitude_error_rad"]}
+                                                 if isinstance(controller, CascadedHover) else {})})
     m, d = hb.model, hb.data
     h = m.opt.timestep
     handle = None

@@ -44,6 +44,9 @@ PATH_EVERY_S = 0.5
 __all__ = ["RerunRecorder"]
 
 SERIES = COMPONENT_NAMES + ("total",)
+#: Colours of the k-th series of a plot that is not a load component (angles, wake states, extras): each series
+#: has its own, given explicitly, so that the legend's colour is the trace's.
+PALETTE = ((31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14), (23, 190, 207))
 COLORS = {
     "quasi_steady": (31, 119, 180), "polhamus": (255, 127, 14), "wagner": (44, 160, 44), "kussner": (214, 39, 40),
     "added_mass_dirichlet": (148, 103, 189), "added_mass_kutta": (140, 86, 75), "total": (20, 20, 20),
@@ -77,10 +80,15 @@ class RerunRecorder:
     force_scale : float, optional
         Arrow length per newton, m/N.  Default: chosen from the first batch so
         that its 95th-percentile total force is drawn 0.6 wing lengths long (1, 2, 5 steps).
+    extra_views : dict of str to list of str, optional
+        Panels for the :meth:`log_scalars` series: title -> the series' names, one unit per panel (the hover
+        runner's: position and setpoint, position error, attitude, command).  Default: all of them in one
+        panel with the wing angles.
     """
 
     def __init__(self, path, aero, *, model_file: str | None = None, scenario: dict | None = None, every: int = 1,
                  strip_arrows: bool = False, batch: int = 1024, force_scale: float | None = None,
+                 extra_views: dict | None = None,
                  application_id: str = "flapsim"):
         import rerun as rr
         import rerun.blueprint as rrb
@@ -94,6 +102,7 @@ class RerunRecorder:
         self.rr = rr
         self.aero = aero
         self.model = aero.model
+        self.extra_views = dict(extra_views or {})
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.every = int(every)
@@ -148,10 +157,16 @@ class RerunRecorder:
             plots += [rrb.TimeSeriesView(origin=f"/plots/{w.name}/lift", name=f"{w.name}: lift (N)"),
                       rrb.TimeSeriesView(origin=f"/plots/{w.name}/drag", name=f"{w.name}: drag, opposing motion (N)")]
         names = [w.name for w in self.aero.wings]
-        plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names]
-                                        + ["/plots/extra/**"], name="angles (deg) and commands"))
-        plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/wake" for n in names],
-                                        name="wake: u_i (m/s), s (100 semichords), strokes (10s)"))
+        vehicle = []
+        if self.extra_views:  # the caller's extras in panels of their own, one unit each, in a column of their own
+            plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names],
+                                            name="wing angles (deg)"))
+            for title, extras in self.extra_views.items():
+                vehicle.append(rrb.TimeSeriesView(origin="/plots/extra", name=title,
+                                                  contents=[f"/plots/extra/{e}" for e in extras]))
+        else:
+            plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names]
+                                            + ["/plots/extra/**"], name="angles (deg) and commands"))
         # look at the wings from a quarter of the way round, about 3 wing lengths away
         m, d = self.model, mujoco.MjData(self.model)
         mujoco.mj_kinematics(m, d)
@@ -161,13 +176,14 @@ class RerunRecorder:
         eye = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=target + span * np.array([1.3, -1.6, 1.0]),
                                 look_target=target - np.array([0.0, 0.0, 0.3 * span]), eye_up=[0.0, 0.0, 1.0],
                                 tracking_entity=self._tracked())
+        scene = rrb.Vertical(rrb.Spatial3DView(origin="/world", name="vehicle and forces", eye_controls=eye),
+                             rrb.TextDocumentView(origin="/info", contents="/info", name="run"), row_shares=[4, 1])
+        if vehicle:  # a flying vehicle: its own plots stacked, and the wings' (34 Hz traces) full height, in tabs
+            body = rrb.Horizontal(scene, rrb.Vertical(*vehicle), rrb.Tabs(*plots), column_shares=[2, 1.6, 1.6])
+        else:
+            body = rrb.Horizontal(scene, rrb.Vertical(*plots), column_shares=[3, 2])
         return rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Vertical(rrb.Spatial3DView(origin="/world", name="vehicle and forces", eye_controls=eye),
-                             rrb.TextDocumentView(origin="/info", contents="/info", name="run"), row_shares=[4, 1]),
-                rrb.Vertical(*plots),
-                column_shares=[3, 2],
-            ),
+            body,
             rrb.TimePanel(timeline="sim_time"),
             collapse_panels=True,
         )
@@ -246,9 +262,11 @@ class RerunRecorder:
             for kind, names in (("lift", SERIES), ("drag", SERIES)):
                 self.rec.log(f"plots/{w.name}/{kind}", rr.SeriesLines(names=list(names),
                                                                      colors=[COLORS[c] for c in names]), static=True)
-            self.rec.log(f"plots/{w.name}/angles", rr.SeriesLines(names=["theta", "psi", "beta"]), static=True)
+            self.rec.log(f"plots/{w.name}/angles", rr.SeriesLines(names=["theta", "psi", "beta"],
+                                                                  colors=list(PALETTE[:3])), static=True)
             self.rec.log(f"plots/{w.name}/wake", rr.SeriesLines(
-                names=["downwash u_i (m/s)", "distance s (semichords/100)", "strokes/10"]), static=True)
+                names=["downwash u_i (m/s)", "distance s (semichords/100)", "strokes/10"],
+                colors=list(PALETTE[3:6])), static=True)
             radius = 0.012 * w.decl.wing.R
             for comp in SERIES:
                 # colours and radii only: static data would shadow the per-step vectors of the same component
@@ -287,8 +305,11 @@ class RerunRecorder:
         v = np.atleast_1d(np.asarray(values, dtype=float))
         if name not in self._extra_names:
             self._extra_names[name] = tuple(names) if names is not None else tuple(str(i) for i in range(v.size))
-            self.rec.log(f"plots/extra/{name}", self.rr.SeriesLines(names=list(self._extra_names[name])), static=True)
-            self._extra[name] = [np.full(v.size, np.nan)] * self._rows  # rows of this batch logged before it
+            n = len(self._extra_names[name])
+            self.rec.log(f"plots/extra/{name}", self.rr.SeriesLines(
+                names=list(self._extra_names[name]), colors=[PALETTE[k % len(PALETTE)] for k in range(n)]),
+                static=True)
+            self._extra[name] = []  # (time, values) of the rows it was logged at
         self._pending_extra[name] = v
 
     def log_point(self, name: str, position) -> None:
@@ -340,11 +361,11 @@ class RerunRecorder:
             for name, p in self._pending_points.items():
                 self._points.setdefault(name, []).append((self._t[i], p))
             self._pending_points = {}
-        if self._extra:
-            pending = self._pending_extra
-            for name in self._extra:
-                v = pending.get(name)
-                self._extra[name].append(v if v is not None else np.full(len(self._extra_names[name]), np.nan))
+        if self._pending_extra:
+            # only at the rows they were logged at (a controller's twice a wingbeat): rows of NaN in between
+            # broke their lines into dots
+            for name, v in self._pending_extra.items():
+                self._extra[name].append((self._t[i], v))
             self._pending_extra = {}
         self._rows += 1
         self._logged += 1
@@ -458,7 +479,9 @@ class RerunRecorder:
                 self._points[name] = []
         for name, rows in self._extra.items():
             if rows:
-                send(f"plots/extra/{name}", idx, rr.Scalars.columns(scalars=np.array(rows)))
+                ts = np.array([r[0] for r in rows])
+                send(f"plots/extra/{name}", [rr.TimeColumn("sim_time", duration=ts)],
+                     rr.Scalars.columns(scalars=np.array([r[1] for r in rows])))
                 self._extra[name] = []
         self.rec.flush()
         self._rows = 0
