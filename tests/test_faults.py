@@ -388,3 +388,17 @@ def test_cli_and_scenario_faults_are_named_errors_before_any_work(tmp_path, argv
     assert r.returncode == 2, (r.returncode, r.stderr[-500:])
     assert says in r.stderr and "Traceback" not in r.stderr
     assert "trim:" not in r.stderr and not r.stdout.strip()  # nothing flown, no figures printed
+
+
+def test_the_compile_notice_shows_with_an_empty_numba_cache_dir(tmp_path):
+    """With NUMBA_CACHE_DIR set to an empty folder the kernels will compile: the user is told, not left waiting."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import mujoco; from flapsim.coupling import Aerodynamics; from flapsim.paths import model_path; "
+            "Aerodynamics(mujoco.MjModel.from_xml_path(str(model_path('robofly/robofly.xml'))))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)})
+    assert r.returncode == 0, r.stderr[-1000:]
+    assert "compiling the aerodynamics kernels" in r.stderr and str(tmp_path) in r.stderr

@@ -76,7 +76,10 @@ _ANNOUNCED = False
 
 
 def _announce_compilation() -> None:
-    """Say so once per process if numba has no cached kernels yet (the first call then compiles for ~15 s)."""
+    """Say so once per process if numba has no cached kernels yet (the first call then compiles for ~20 s).
+
+    The cache is beside the sources (``__pycache__``), or under ``$NUMBA_CACHE_DIR`` when that is set (numba
+    then keeps it there, in a folder per source tree)."""
     global _ANNOUNCED
     if _ANNOUNCED:
         return
@@ -86,8 +89,16 @@ def _announce_compilation() -> None:
     kernel = fastpath.session_step.py_func
     cache = Path(kernel.__code__.co_filename).resolve().parent / "__pycache__"
     index = f"fastpath.session_step-{kernel.__code__.co_firstlineno}.py{sys.version_info[0]}{sys.version_info[1]}.nbi"
-    if not (cache / index).exists():
-        print("flapsim: compiling the aerodynamics kernels for this machine (once, about 15 s; cached in "
+    import os
+
+    where = os.environ.get("NUMBA_CACHE_DIR")
+    if where:
+        cache = Path(where)
+        cached = cache.is_dir() and any(cache.rglob(index))
+    else:
+        cached = (cache / index).exists()
+    if not cached:
+        print("flapsim: compiling the aerodynamics kernels for this machine (once, about 20 s; cached in "
               f"{cache})", file=sys.stderr, flush=True)
 
 
