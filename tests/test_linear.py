@@ -156,3 +156,19 @@ def test_frequency_column_follows_lift_proportional_to_frequency_squared(model):
     f = model.trim.command.frequency
     got = model.B[linear.STATES.index("vz"), linear.INPUTS.index("frequency")]
     assert got == pytest.approx(2 * 9.81 / f, rel=0.15)
+
+
+def test_the_report_counts_wingbeats_whatever_the_maps_period(model):
+    """A model from a two-wingbeat map says so, and its modes' wingbeat counts are time x wingbeat frequency
+    (they were divided by the map's period, halving them)."""
+    import dataclasses
+    import re
+
+    two = dataclasses.replace(model, period=2 * model.period)  # the same modes, read as a 2-beat map's
+    text = two.report()
+    assert "from the 2-wingbeat map" in text
+    osc = next(m for m in two.modes(linear.LONGITUDINAL) if m.kind == "unstable oscillatory")
+    f = two.trim.command.frequency
+    beats = re.search(r"\(beats: period (\d+)", next(ln for ln in text.splitlines() if "unstable oscillatory" in ln))
+    assert int(beats.group(1)) == round(osc.period_s * f)
+    assert "from the one-wingbeat map" in model.report()

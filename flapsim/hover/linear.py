@@ -133,7 +133,7 @@ class LinearModel:
     B : ndarray (12, 6)
         Rates per unit input (e.g. B[vz, amplitude] in m/s^2 per rad).
     Phi, Gamma : ndarray
-        The one-wingbeat map the model was identified from.
+        The map the model was identified from: ``beats`` wingbeats (one by default).
     period : float
         Wingbeat period T, s.
     trim : Trim
@@ -184,8 +184,12 @@ class LinearModel:
         return out
 
     def report(self) -> str:
-        T = self.period
-        lines = [f"linear hover model about the trim (from the one-wingbeat map, T = {T * 1e3:.2f} ms)",
+        T = self.period  # the map's period: a whole number of wingbeats
+        beat = 1.0 / float(self.trim.command.frequency)  # one wingbeat, s
+        n = max(1, int(round(T / beat)))
+        what = "one-wingbeat" if n == 1 else f"{n}-wingbeat"
+        lines = [f"linear hover model about the trim (from the {what} map, T = {T * 1e3:.2f} ms; wingbeat "
+                 f"{beat * 1e3:.2f} ms)",
                  "eigenvalue (1/s), kind, period, doubling time or half-life (also in wingbeats), dominant states"]
         for title, group in (("longitudinal (x, z, vx, vz, pitch, q)", LONGITUDINAL),
                              ("lateral (y, vy, roll, yaw, p, r)", LATERAL)):
@@ -193,9 +197,9 @@ class LinearModel:
             for m in self.modes(group):
                 beats = []
                 if m.period_s:
-                    beats.append(f"period {m.period_s / T:.0f}")
+                    beats.append(f"period {m.period_s / beat:.0f}")
                 if m.time_s:
-                    beats.append(f"{'doubling' if m.eigenvalue.real > 0 else 'half-life'} {m.time_s / T:.1f}")
+                    beats.append(f"{'doubling' if m.eigenvalue.real > 0 else 'half-life'} {m.time_s / beat:.1f}")
                 lines.append("  " + m.describe() + (f"  (beats: {', '.join(beats)})" if beats else ""))
         lines.append("insect hover for comparison (Sun & Xiong 2005, J. Exp. Biol. 208:447, bumblebee, T = 6.4 ms): "
                      "longitudinal unstable oscillatory, period 0.32 s (50 beats), doubling 0.1 s (16 beats); "
