@@ -55,6 +55,8 @@ def _features(runs: dict, f: float) -> dict:
 
 
 def _plot(path: Path, runs: dict) -> Path | None:
+    """One wingbeat cycle of every stage against t/T, as the paper plots its forces: the last cycle of each
+    stage's run (periodic by then), lift above and drag below, the measured means as labelled lines."""
     try:
         import matplotlib
 
@@ -62,18 +64,25 @@ def _plot(path: Path, runs: dict) -> Path | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
-    for name, r in runs.items():
-        axes[0].plot(r.t, r.lift, lw=1.0, label=name)
-        axes[1].plot(r.t, r.drag, lw=1.0, label=name)
-    axes[0].axhline(0.40, color="k", ls=":", label="measured mean 0.40 N")
-    axes[1].axhline(0.60, color="k", ls=":", label="measured mean 0.60 N")
+    from .robofly import FREQUENCY_HZ
+
+    fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True, constrained_layout=True)
+    colours = plt.get_cmap("tab10")
+    for k, (name, r) in enumerate(runs.items()):
+        t = np.asarray(r.t)
+        phase = t * FREQUENCY_HZ
+        last = phase > phase[-1] - 1.0  # the last whole cycle
+        x = phase[last] - (phase[-1] - 1.0)
+        for ax, y in ((axes[0], r.lift), (axes[1], r.drag)):
+            ax.plot(x, np.asarray(y)[last], lw=1.1, color=colours(k % 10), label=name)
+    for ax, mean, what in ((axes[0], 0.40, "lift"), (axes[1], 0.60, "drag")):
+        ax.axhline(mean, color="k", ls=":", lw=1.2, label=f"measured mean {what}, {mean:.2f} N (Robofly)")
     axes[0].set_ylabel("lift F_V (N)")
-    axes[1].set_ylabel("drag, opposing motion (N)")
-    axes[1].set_xlabel("time (s)")
-    axes[0].legend(fontsize=7, ncol=2)
-    axes[0].set_title("Robofly, indicial-Polhamus build-up (flapsim)")
-    fig.tight_layout()
+    axes[1].set_ylabel("drag, opposing the motion (N)")
+    axes[1].set_xlabel("t / T over the run's last cycle (periodic by then: every cycle is this one)")
+    axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.suptitle("Robofly, indicial-Polhamus build-up (flapsim): one periodic cycle per stage", fontsize=11)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

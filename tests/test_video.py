@@ -1,4 +1,4 @@
-"""flapsim hover --video: a headless MP4 of the flight, slowed down (flapsim.viz.video)."""
+"""Figures and videos: flapsim hover --video (a headless MP4), --plot, --rrd-every, and the Robofly figure."""
 
 import json
 import subprocess
@@ -63,3 +63,13 @@ def test_hover_rrd_every_overrides_the_scenarios(tmp_path):
     # the held settling beats and the 0.1 s flight (2765 steps): every 5th and every 50th, plus the stroke
     # reversals (about 34) that are always logged; the scenario's own every 10 would give about 310
     assert 545 <= counts[5] <= 600 and 70 <= counts[50] <= 110
+
+
+def test_robofly_writes_its_one_cycle_figure(tmp_path):
+    pytest.importorskip("matplotlib")
+    r = subprocess.run([sys.executable, "-m", "flapsim", "robofly", "--out", str(tmp_path)], capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    png = tmp_path / "robofly_lift_drag.png"
+    assert f"figure: {png}" in r.stdout
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 50_000
