@@ -72,3 +72,34 @@ def test_ideal_sensors_report_the_window_mean_without_noise():
     # the mean of t over the last wingbeat's steps
     n = len(s._win)
     assert r.position[0] == pytest.approx(np.mean([(399 - k) * H for k in range(n)]), rel=1e-9)
+
+
+def test_one_sample_standing_for_k_steps_is_k_samples_of_a_held_value():
+    """The native runner samples the sensors once per stretch between their own sample times: a measurement
+    counted for k steps must give the window mean of k equal measurements."""
+    a, b = Sensors.ideal(), Sensors.ideal()
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for _ in range(60):
+        k = int(rng.integers(1, 11))
+        q = np.array([1.0, *rng.normal(0, 0.01, 3)])
+        q /= np.linalg.norm(q)
+        m = Measurement(t, rng.normal(0, 0.01, 3), q, rng.normal(0, 0.1, 3), np.zeros(3))
+        a.sample(m, steps=k)
+        for j in range(k):  # the same held values, one step at a time
+            b.sample(Measurement(t + j * H, m.position, m.quaternion, m.gyro, m.accelerometer))
+        t += k * H
+    ra, rb = a.read(t), b.read(t)
+    assert ra is not None and rb is not None
+    # the windows differ only in where they cut a stretch (at most 10 steps of 294): the means within that
+    np.testing.assert_allclose(ra.position, rb.position, atol=2e-3)
+    np.testing.assert_allclose(ra.gyro, rb.gyro, atol=2e-2)
+
+
+def test_sampled_sensors_say_when_they_next_sample_and_ideal_ones_that_they_sample_every_step():
+    s = Sensors.robot(seed=0)
+    assert Sensors.ideal().next_due() is None
+    assert s.next_due() == 0.0
+    for t, _, _ in _stream(s, 0.0012):
+        pass
+    assert s.next_due() == pytest.approx(0.002, abs=1e-9)  # the IMU's next 1 kHz sample after 0.0011 s

@@ -104,7 +104,9 @@ class Sensors:
             raise ValueError(f"sensors gyro_bias must be three finite rates, rad/s, got {gyro_bias!r}")
         self.rng = np.random.default_rng(seed)
         self._win = collections.deque()
-        self._sum = np.zeros(10)  # position 3, quaternion 4, gyro 3
+        self._sum = np.zeros(10)  # position 3, quaternion 4, gyro 3 (each sample times its steps)
+        self._count = 0  # steps in the window
+        self._filled = False
         self._queue = collections.deque()
         self._last_pos = None
         self._mocap_line = collections.deque()  # (time, position, quaternion) samples in flight (the delay)
@@ -134,18 +136,37 @@ class Sensors:
         """Noise-free, undelayed sensors sampled every step (the window's average only)."""
         return cls(seed=seed, **overrides)
 
-    def sample(self, m: Measurement) -> None:
-        """Take one measurement (every simulation step)."""
+    def sample(self, m: Measurement, steps: int = 1) -> None:
+        """Take one measurement, standing for the next ``steps`` simulation steps (1: every step).
+
+        A native run flies whole stretches between the sensors' own sample times (:meth:`next_due`), in which the
+        held samples do not change: the one measurement then counts ``steps`` times in the window's mean."""
         if self.mocap_rate_hz is not None or self.imu_rate_hz is not None:
             m = self._sampled(m)
         q = m.quaternion
         if self._win and float(q @ self._win[-1][1][3:7]) < 0.0:
             q = -q  # keep the quaternions of the window in one hemisphere, so that their mean is meaningful
         v = np.concatenate([m.position, q, m.gyro])
-        self._win.append((m.t, v))
-        self._sum += v
+        w = int(steps)
+        if self._win and m.t - self._win[0][0] >= self.window * (1 - 1e-6) - 2e-4:
+            self._filled = True  # the window has spanned its whole width once
+        self._win.append((m.t, v, w))
+        self._sum += v * w
+        self._count += w
         while self._win and self._win[0][0] < m.t - self.window + 1e-12:
-            self._sum -= self._win.popleft()[1]
+            _, v0, w0 = self._win.popleft()
+            self._sum -= v0 * w0
+            self._count -= w0
+
+    def next_due(self) -> float | None:
+        """The next time (s) at which a sample is taken or a late one arrives; None if the sensors sample every
+        step (the ideal ones, and any with an unsampled channel)."""
+        if self.mocap_rate_hz is None or self.imu_rate_hz is None:
+            return None
+        due = min(self._next_mocap, self._next_imu)
+        if self._mocap_line:
+            due = min(due, self._mocap_line[0][0] + self.mocap_delay)
+        return due
 
     #: Gain of the attitude estimator's correction towards each (late) motion-capture sample: with 200 Hz
     #: samples a time constant of about 0.1 s.
@@ -217,8 +238,8 @@ class Sensors:
         Nothing is reported until the window has filled once (a partial window
         would pass the in-beat rocking straight to the controller).
         """
-        if self._win and self._win[-1][0] - self._win[0][0] >= self.window * (1 - 1e-6) - 2e-4:
-            mean = self._sum / len(self._win)
+        if self._filled:
+            mean = self._sum / self._count
             pos, gyro = mean[:3].copy(), mean[7:].copy()
             R = _quat_to_matrix(mean[3:7])  # the normalised mean quaternion: the window's mean attitude
             rng = self.rng

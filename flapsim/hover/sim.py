@@ -200,6 +200,11 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     worst_margin = math.inf
     cmd = start_cmd
     native = hb.native
+    # stretches need the native engine, sensors with sample rates, and nothing that watches every step
+    stretches = (native is not None and sensors.next_due() is not None and recorder is None and writer is None
+                 and handle is None)
+    freq = float(start_cmd.frequency)
+    drive_t0 = float(getattr(hb.pattern, "_t0", 0.0))
     if native is not None:
         from ..coupling.native import S as _S
 
@@ -208,7 +213,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     wall0 = time.perf_counter()
     last_print = wall0
     try:
-        for i in range(n):
+        i = 0
+        while i < n:
             t = d.time - t0  # scenario time
             while ev_i < len(events) and events[ev_i]["t"] <= t + 1e-12:
                 ev = events[ev_i]
@@ -217,7 +223,16 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 elif ev["kind"] == "setpoint":
                     sp = Setpoint(tuple(ev["position"]), sp.yaw)
                 ev_i += 1
-            sensors.sample(hb.measure())
+            # on the native engine, with sensors that sample at their own rates, fly whole stretches: up to the
+            # next sample, arrival, controller update, wingbeat boundary or event (nothing changes in between)
+            k = 1
+            if stretches:
+                due = [sensors.next_due(), drive_t0 + next_tick / freq,
+                       drive_t0 + (math.floor(hb.pattern.phase) + 1.0) / freq]
+                if ev_i < len(events):
+                    due.append(t0 + events[ev_i]["t"])
+                k = max(1, min([n - i] + [math.ceil((u - d.time) / h - 1e-6) for u in due]))
+            sensors.sample(hb.measure(), steps=k)
             tick = i == 0 or hb.pattern.phase >= next_tick
             if tick:
                 if i:
@@ -255,16 +270,20 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 if beat_now is not None and beat_steps:
                     beat_lift.append(beat_sum / beat_steps)
                 beat_now, beat_sum, beat_steps = beat, 0.0, 0
-            beat_steps += 1
+            beat_steps += k
             if native is None:
                 for w in hb.aero.wings:
                     beat_sum += float(d.xfrc_applied[w.body, 2])
                     vel = np.zeros(6)
                     _obj_vel(m, d, w.body, vel)
                     power -= float(d.xfrc_applied[w.body, :3] @ vel[3:] + d.xfrc_applied[w.body, 3:] @ vel[:3]) * h
-            if tick or i % 7 == 0:
+            if tick or k > 1 or i % 7 == 0:
                 worst_margin = min(worst_margin, hb.joint_limit_margin())
-            mujoco.mj_step(m, d)
+            if k == 1:
+                mujoco.mj_step(m, d)
+            else:
+                mujoco.mj_step(m, d, nstep=k)
+                hb.pattern._t = float(d.time)  # the drive's clock at the stretch's end
             if writer is not None:
                 writer.maybe(d)
             if handle is not None and (next_sync is None or d.time >= next_sync - 1e-12):
@@ -282,13 +301,14 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 beat_sum += (nst[lift_i] - lift_prev) / h
                 power -= nst[work_i] - work_prev
                 lift_prev, work_prev = nst[lift_i], nst[work_i]
-            if tick or i == n - 1:  # (errors are kept until asked for: checked at the controller's rate)
+            i += k
+            if tick or i >= n:  # (errors are kept until asked for: checked at the controller's rate)
                 hb.after_step()
                 if not np.all(np.isfinite(d.qpos)):
                     raise FloatingPointError(f"the simulation diverged at t = {d.time:.4f} s")
             if progress and time.perf_counter() - last_print > 0.5 and sim_s > 3:
                 last_print = time.perf_counter()
-                print(_progress_bar((i + 1) / n, last_print - wall0), end="", file=sys.stderr, flush=True)
+                print(_progress_bar(i / n, last_print - wall0), end="", file=sys.stderr, flush=True)
     except BaseException:  # a failure or an interruption: the recording keeps what was logged, and is closed
         if handle is not None:
             handle.close()
