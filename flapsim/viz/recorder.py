@@ -114,6 +114,7 @@ class RerunRecorder:
         self._count = 0  # accepted steps seen
         self._rows = 0  # rows buffered
         self._tip_from = 0  # buffered rows whose tips were drawn with the last reversal's stroke
+        self._rev: dict = {}  # entity -> [(time, strips, colors)] of the reversals since the last flush
         self._logged = 0
         self._closed = False
         self._extra: dict[str, list] = {}
@@ -386,7 +387,6 @@ class RerunRecorder:
 
     def _reversal(self, data) -> None:
         """Redraw the filaments (they have just dropped) and the finished stroke's tip path."""
-        rr = self.rr
         # the finished stroke's tips: those flushed since the last reversal and those still buffered (computed
         # here, sent with their rows at the next flush: a flush at every reversal, 68 a second on the robot,
         # made so many chunks that the file's index, kept in memory until it is closed, grew without bound)
@@ -397,7 +397,7 @@ class RerunRecorder:
             tips = self._tips[w.name] + [pending]
             path = np.concatenate(tips)
             if len(path) > 1:
-                self.rec.log(f"world/tip_path/{w.name}", rr.LineStrips3D([path], colors=[[60, 60, 200]]))
+                self._strips(f"world/tip_path/{w.name}", float(data.time), [path], [[60, 60, 200]])
             self._tips[w.name] = [path[-1:]] if len(path) else []
             wake = w.state.wake
             if not wake.count:
@@ -417,16 +417,34 @@ class RerunRecorder:
                     pts = O + r * (np.cos(th)[:, None] * e_ref + np.sin(th)[:, None] * side) + Z * up
                     strips.append(pts)
                     colors.append([200, 60, 60] if wake.gamma[f, :, j].sum() > 0 else [60, 120, 200])
-            self.rec.log(f"world/wake/{w.name}", rr.LineStrips3D(strips, colors=colors))
+            self._strips(f"world/wake/{w.name}", float(data.time), strips, colors)
         self._tip_from = n
+
+    def _strips(self, entity: str, t: float, strips: list, colors: list) -> None:
+        """Keep one reversal's line strips for ``entity``; :meth:`flush` sends every reversal's in one chunk (a
+        chunk per reversal and entity made most of the file's index, which Rerun keeps in memory)."""
+        self._rev.setdefault(entity, []).append((t, [np.asarray(p, dtype=np.float32) for p in strips],
+                                                 [list(c) for c in colors]))
 
     def flush(self, final: bool = False) -> None:
         """Send the buffered rows and flush them to the file (``final``: the paths are drawn whatever their age)."""
-        n = self._rows
-        if n == 0 or self._closed:
+        if self._closed:
             return
         rr = self.rr
         t0 = time.perf_counter()
+        for entity, rows in self._rev.items():  # the reversals' line strips, one chunk per entity
+            if rows:
+                strips = [p for _, ps, _ in rows for p in ps]
+                colors = [c for _, _, cs in rows for c in cs]
+                self.rec.send_columns(entity, [rr.TimeColumn("sim_time", duration=np.array([r[0] for r in rows]))],
+                                      rr.LineStrips3D.columns(strips=strips, colors=colors).partition(
+                                          [len(r[1]) for r in rows]))
+                self._rev[entity] = []
+        n = self._rows
+        if n == 0:
+            self.rec.flush()
+            self._wall += time.perf_counter() - t0
+            return
         idx = [rr.TimeColumn("sim_time", duration=self._t[:n])]
         send = self.rec.send_columns
         for k, raw in enumerate(self._raw):
