@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba
+
 __all__ = ["StrokeShape", "PitchShape", "DeviationShape", "WingbeatPattern", "ROTATION_TIMINGS"]
 
 TWO_PI = 2.0 * math.pi
@@ -236,3 +238,27 @@ class WingbeatPattern:
         f = self.frequency
         tau = f * t + self.phase
         return {"theta": self.stroke(tau, f), "psi": self.deviation(tau, f), "beta": self.pitch(tau, f)}
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def motor_voltage(amp: float, sigma: float, bias: float, f: float, tp: float, supply: float) -> float:
+    """One motor's voltage of Flappy's split-cycle waveform (flapsim.hover.drive), V: a cosine of amplitude
+    ``amp`` at ``f`` Hz whose first half-cycle lasts ``sigma`` of the period, on ``bias``, at ``tp`` s into the
+    cycle, clipped to +-``supply``.  The Python drive and the native step both call this one law."""
+    T = 1.0 / f
+    if tp < sigma * T:
+        u = amp * math.cos(math.pi * f * tp / sigma)
+    else:
+        u = amp * math.cos((2.0 * math.pi * f * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
+    return min(max(u + bias, -supply), supply)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def gust_ramp(t: float, start: float, duration: float) -> float:
+    """The gust's share (0 to 1) at time ``t``: on over [start, start + duration] s, in and out over
+    ``min(0.1 s, duration / 4)`` on a half cosine (flapsim.scenario.WindProfile; the native step too)."""
+    if duration <= 0.0 or t <= start or t >= start + duration:
+        return 0.0
+    edge = min(0.1, duration / 4.0)
+    up = min(1.0, (t - start) / edge, (start + duration - t) / edge)
+    return 0.5 - 0.5 * math.cos(math.pi * up)

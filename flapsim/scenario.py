@@ -226,13 +226,11 @@ class WindProfile:
     duration: float = 0.0
 
     def __call__(self, t: float) -> np.ndarray:
+        from .kinematics import gust_ramp
+
+        up = gust_ramp(float(t), float(self.start), float(self.duration))
         steady = np.asarray(self.steady, dtype=float)
-        t0, dur = self.start, self.duration
-        if dur <= 0 or t <= t0 or t >= t0 + dur:
-            return steady
-        edge = min(0.1, dur / 4)
-        up = min(1.0, (t - t0) / edge, (t0 + dur - t) / edge)
-        return steady + np.asarray(self.gust, dtype=float) * (0.5 - 0.5 * math.cos(math.pi * up))
+        return steady if up == 0.0 else steady + np.asarray(self.gust, dtype=float) * up
 
 
 def from_dict(data: dict, *, source: str = "scenario") -> Scenario:

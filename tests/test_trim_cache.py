@@ -7,18 +7,26 @@ from flapsim.aero import AeroConfig
 from flapsim.hover import sim, trim, trim_cache
 
 
-def test_a_cached_trim_is_the_solved_one_and_no_solve_runs(tmp_path, monkeypatch):
+def _twice(tmp_path, monkeypatch, get, memo, prefix, module, solver):
+    """``get()`` on an empty cache, then again as a new process would (``memo`` emptied) with ``module.solver``
+    made to fail: (first, again)."""
     monkeypatch.setenv("FLAPSIM_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(sim, "_TRIMS", {})
-    first = sim.trim_for("robot", AeroConfig())
-    assert list(tmp_path.glob("trim-*.json"))
-    monkeypatch.setattr(sim, "_TRIMS", {})  # a new process, as it were
+    monkeypatch.setattr(sim, "_LINEAR", {})
+    first = get()
+    assert list(tmp_path.glob(f"{prefix}-*.json"))
+    monkeypatch.setattr(sim, memo, {})  # a new process, as it were
 
-    def no_solve(*a, **k):
-        raise AssertionError("the trim was solved again")
+    def fail(*a, **k):
+        raise AssertionError(f"{module.__name__}.{solver} ran again")
 
-    monkeypatch.setattr(trim, "solve", no_solve)
-    again = sim.trim_for("robot", AeroConfig())
+    monkeypatch.setattr(module, solver, fail)
+    return first, get()
+
+
+def test_a_cached_trim_is_the_solved_one_and_no_solve_runs(tmp_path, monkeypatch):
+    first, again = _twice(tmp_path, monkeypatch, lambda: sim.trim_for("robot", AeroConfig()), "_TRIMS", "trim",
+                          trim, "solve")
     assert again.command == first.command and again.body_pitch == first.body_pitch
     np.testing.assert_array_equal(again.derivatives, first.derivatives)
 
@@ -51,18 +59,8 @@ def test_a_damaged_cache_file_is_ignored(tmp_path, monkeypatch):
 def test_a_cached_linear_model_is_the_identified_one_and_no_flight_runs(tmp_path, monkeypatch):
     from flapsim.hover import linear
 
-    monkeypatch.setenv("FLAPSIM_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(sim, "_TRIMS", {})
-    monkeypatch.setattr(sim, "_LINEAR", {})
-    first = sim.linear_for("robot", AeroConfig())
-    assert list(tmp_path.glob("linear-*.json"))
-    monkeypatch.setattr(sim, "_LINEAR", {})  # a new process, as it were
-
-    def no_flights(*a, **k):
-        raise AssertionError("the linear model was identified again")
-
-    monkeypatch.setattr(linear, "linearise", no_flights)
-    again = sim.linear_for("robot", AeroConfig())
+    first, again = _twice(tmp_path, monkeypatch, lambda: sim.linear_for("robot", AeroConfig()), "_LINEAR", "linear",
+                          linear, "linearise")
     for name in ("A", "B", "Phi", "Gamma"):
         np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
     assert again.inputs == first.inputs and again.period == first.period

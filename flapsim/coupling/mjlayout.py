@@ -27,8 +27,7 @@ INCLUDE = os.path.join(os.path.dirname(mujoco.__file__), "include", "mujoco")
 DATA_FIELDS = ("qacc_warmstart", "plugin_state", "ctrl", "qfrc_applied", "xfrc_applied", "xpos", "xmat", "xipos",
                "subtree_com", "cvel", "qpos", "qvel")
 #: mjModel pointer fields it reads.
-MODEL_FIELDS = ("numeric_adr", "numeric_size", "numeric_data", "plugin_stateadr", "plugin_statenum", "plugin_attr",
-                "plugin_attradr")
+MODEL_FIELDS = ("numeric_adr", "numeric_data", "plugin_stateadr", "plugin_attr", "plugin_attradr")
 
 
 class LayoutError(RuntimeError):

@@ -41,6 +41,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
+from ..kinematics import gust_ramp, motor_voltage
 from . import fastpath
 from .mjlayout import LayoutError, offsets
 
@@ -189,18 +190,14 @@ def _reset_wings(c, st):
 
 @numba.njit(nogil=True, cache=True)
 def _reset(m, state, data, instance, O):
-    """mj_resetData: everything to zero (no drive, no wind), the wings to their initial state."""
+    """mj_resetData: the header to zero (no drive, no wind, no previous step); the next step then starts the wings
+    from their initial state (_step does, whenever have_prev is 0)."""
     a = _constants_addr(m, O)
     if a == 0 or state == 0:
         return
-    c = _f64(a, NC)
-    if c[C_READY] == 0.0:
-        return
-    c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
-    st = _f64(state, int(c[C_NSTATE]))
+    st = _f64(state, NS)
     for i in range(NS):
         st[i] = 0.0
-    _reset_wings(c, st)
 
 
 @numba.njit(nogil=True, cache=True)
@@ -209,23 +206,13 @@ def _fingerprint(c, d, nbody, O):
     xpos = _f64(_load_ptr(d + O[O_XPOS]), 3 * nbody)
     cvel = _f64(_load_ptr(d + O[O_CVEL]), 6 * nbody)
     lo, cols = int(c[C_OFF_LAYOUT]), int(c[C_COLS])
+    table = c[lo:].view(np.int64)  # (the layout's int64 bit patterns, see _pack)
     f = 0.0
     for k in range(int(c[C_NWINGS])):
-        b = int(c[lo + k * cols + 6])
+        b = table[k * cols + 6]
         for j in range(6):
             f += (j + 1.0 + 7.0 * k) * cvel[6 * b + j] + (j + 2.0 + 7.0 * k) * xpos[3 * b + j % 3]
     return f
-
-
-@numba.njit(nogil=True, cache=True, error_model="numpy")
-def _waveform(amp, split, bias, f, tp, supply):
-    sigma = split
-    T = 1.0 / f
-    if tp < sigma * T:
-        u = amp * math.cos(math.pi * f * tp / sigma)
-    else:
-        u = amp * math.cos((2.0 * math.pi * f * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
-    return min(max(u + bias, -supply), supply)
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
@@ -270,16 +257,11 @@ def _step(m, d, instance, O):
         T = 1.0 / f
         tp = (t - st[P_T0]) % T
         A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
-        ctrl[int(c[mo])] = _waveform(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
-        ctrl[int(c[mo + 1])] = _waveform(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
+        ctrl[int(c[mo])] = motor_voltage(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
+        ctrl[int(c[mo + 1])] = motor_voltage(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
     # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
     wind = np.empty(3)
-    g0, gd = st[P_GT0], st[P_GDUR]
-    up = 0.0
-    if gd > 0.0 and g0 < t < g0 + gd:
-        edge = min(0.1, gd / 4.0)
-        up = min(1.0, (t - g0) / edge, (g0 + gd - t) / edge)
-        up = 0.5 - 0.5 * math.cos(math.pi * up)
+    up = gust_ramp(t, st[P_GT0], st[P_GDUR])
     for k in range(3):
         wind[k] = st[P_WIND + k] + (st[P_GUST + k] * up if up != 0.0 else 0.0)
     xpos = _f64(_load_ptr(d + O[O_XPOS]), 3 * nbody).reshape((nbody, 3))
@@ -291,18 +273,12 @@ def _step(m, d, instance, O):
     qaccw = _f64(_load_ptr(d + O[O_QACCW]), nv)
     qfrc = _f64(_load_ptr(d + O[O_QFRC]), nv)
     nstab = int(c[C_NSTAB])
-    sd = c[int(c[C_OFF_STAB_DOFS]):int(c[C_OFF_STAB_DOFS]) + nstab]
-    stab_dofs = np.empty(nstab, dtype=np.int64)
-    for j in range(nstab):
-        stab_dofs[j] = int(sd[j])
+    # the integer tables are stored as int64 bit patterns (see _pack): read in place, nothing converted per step
+    stab_dofs = numba.carray(_i64p(a + 8 * int(c[C_OFF_STAB_DOFS])), nstab)
     stab_inertia = c[int(c[C_OFF_STAB_INERTIA]):int(c[C_OFF_STAB_INERTIA]) + nstab]
     stab_torque = st[NS:NS + nstab]
     nw, rows, cols = int(c[C_NWINGS]), int(c[C_ROWS]), int(c[C_COLS])
-    lo = int(c[C_OFF_LAYOUT])
-    layout = np.empty((rows, cols), dtype=np.int64)
-    for r in range(rows):
-        for q in range(cols):
-            layout[r, q] = int(c[lo + r * cols + q])
+    layout = numba.carray(_i64p(a + 8 * int(c[C_OFF_LAYOUT])), (rows, cols))
     status = np.zeros(nw, dtype=np.int64)
     co, so = int(c[C_OFF_CONST]), int(c[C_OFF_STATE])
     cbuf = c[co:]
@@ -482,7 +458,9 @@ def _pack(aero, model) -> tuple[np.ndarray, int]:
     motors = [model.actuator(n).id for n in ("motor_left", "motor_right")
               if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, n) >= 0]
     resets = [v for pair in arena.reset_positions() for v in pair]
-    parts = [("layout", arena.layout.ravel().astype(float)), ("stab_dofs", np.asarray(aero._stab_dofs, float)),
+    # integer tables as int64 bit patterns in the float64 numeric: the native step reads them in place
+    parts = [("layout", np.ascontiguousarray(arena.layout, dtype=np.int64).ravel().view(np.float64)),
+             ("stab_dofs", np.asarray(aero._stab_dofs, dtype=np.int64).view(np.float64)),
              ("stab_inertia", np.asarray(aero._stab_inertia, float)), ("motors", np.asarray(motors, float)),
              ("reset", np.asarray(resets, float))]
     head = np.zeros(NC)
@@ -501,9 +479,8 @@ def _pack(aero, model) -> tuple[np.ndarray, int]:
     head[C["nstab"]], head[C["rows"]], head[C["cols"]] = nstab, rows, cols
     head[C["nmotors"]], head[C["nreset"]] = len(motors), len(resets) // 2
     head[C["off_state"]], head[C["nwstate"]] = NS + nstab, arena.state.size
-    from ..hover.drive import SUPPLY_V
-
-    head[C["supply"]] = SUPPLY_V
+    # the waveform's clip: the motors' control range (the supply voltage, 18 V on the robot)
+    head[C["supply"]] = float(min(model.actuator_ctrlrange[k, 1] for k in motors)) if motors else 0.0
     return np.concatenate([head] + body), nstate
 
 
@@ -566,10 +543,10 @@ class NativeAerodynamics:
                              "compile_model and the same config")
         model.numeric_data[adr:adr + size] = const
         self._const = model.numeric_data[adr:adr + size]
-        self._instance = next(i for i in range(model.nplugin)
-                              if model.plugin_statenum[i] == nstate) if model.nplugin else None
-        if self._instance is None:
+        ours = [i for i in range(model.nplugin) if int(model.plugin[i]) == _registered["slot"]]
+        if not ours:
             raise ValueError("the model has no flapsim.aero plugin instance")
+        self._instance = ours[0]
         self._psadr = int(model.plugin_stateadr[self._instance])
         self.nstate = nstate
         self.wings = self.reference.wings

@@ -15,8 +15,8 @@ pitch are not commanded: they come out of the motor, spring and wing dynamics.
 from __future__ import annotations
 
 import dataclasses
-import math
 
+from ..kinematics import motor_voltage
 from .wingbeat import CommandMixin
 
 __all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SUPPLY_V", "FREQUENCY_HZ", "waveform", "VoltageDrive"]
@@ -73,17 +73,9 @@ class VoltageCommand(CommandMixin):
 
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:
     """(left, right) motor voltages, V, at time ``t`` (s) for ``cmd``, each within the supply limit."""
-    T = 1.0 / frequency
-    tp = t % T
-    out = []
-    for amp, sigma in ((cmd.amplitude + cmd.differential, 0.5 - cmd.split_cycle),
-                       (cmd.amplitude - cmd.differential, 0.5 + cmd.split_cycle)):
-        if tp < sigma * T:
-            u = amp * math.cos(math.pi * frequency * tp / sigma)
-        else:
-            u = amp * math.cos((2.0 * math.pi * frequency * tp - 2.0 * math.pi) / (2.0 * (1.0 - sigma)))
-        out.append(min(max(u + cmd.bias, -SUPPLY_V), SUPPLY_V))
-    return out[0], out[1]
+    tp = t % (1.0 / frequency)
+    return (motor_voltage(cmd.amplitude + cmd.differential, 0.5 - cmd.split_cycle, cmd.bias, frequency, tp, SUPPLY_V),
+            motor_voltage(cmd.amplitude - cmd.differential, 0.5 + cmd.split_cycle, cmd.bias, frequency, tp, SUPPLY_V))
 
 
 class VoltageDrive:
@@ -110,6 +102,15 @@ class VoltageDrive:
         self._cmd = cmd
         if self.on_command is not None:
             self.on_command(cmd)
+
+    @property
+    def t0(self) -> float:
+        """The waveform's time origin, s."""
+        return self._t0
+
+    def clock(self, t: float) -> None:
+        """Move the phase to time ``t`` without computing voltages (the native step applies them)."""
+        self._t = float(t)
 
     def __call__(self, t: float) -> tuple[float, float]:
         self._t = float(t)

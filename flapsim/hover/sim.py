@@ -204,7 +204,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     stretches = (native is not None and sensors.next_due() is not None and recorder is None and writer is None
                  and handle is None)
     freq = float(start_cmd.frequency)
-    drive_t0 = float(getattr(hb.pattern, "_t0", 0.0))
+    drive_t0 = float(getattr(hb.pattern, "t0", 0.0))  # (the voltage drive's origin; stretches need one)
     if native is not None:
         from ..coupling.native import S as _S
 
@@ -283,7 +283,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 mujoco.mj_step(m, d)
             else:
                 mujoco.mj_step(m, d, nstep=k)
-                hb.pattern._t = float(d.time)  # the drive's clock at the stretch's end
+                hb.pattern.clock(d.time)  # the drive's clock at the stretch's end
             if writer is not None:
                 writer.maybe(d)
             if handle is not None and (next_sync is None or d.time >= next_sync - 1e-12):

@@ -63,75 +63,72 @@ def _source_digest() -> str:
     return _SOURCE
 
 
-def load(k: str, command_type) -> Trim | None:
-    """The cached trim of key ``k`` (its command a ``command_type``), or None."""
+def _read(prefix: str, k: str) -> dict | None:
+    """The cached entry ``prefix`` of key ``k`` (its JSON), or None (no cache, no file, another key, unreadable)."""
     d = cache_dir()
     if d is None:
         return None
-    f = d / f"trim-{k[:32]}.json"
     try:
-        data = json.loads(f.read_text())
-        if data.get("key") != k or data.get("command_type") != command_type.__name__:
-            return None
+        data = json.loads((d / f"{prefix}-{k[:32]}.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("key") == k else None
+
+
+def _write(prefix: str, k: str, data: dict) -> Path | None:
+    """Write entry ``prefix`` of key ``k`` atomically; None when caching is off or the folder is not writable."""
+    d = cache_dir()
+    if d is None:
+        return None
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        f = d / f"{prefix}-{k[:32]}.json"
+        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({"key": k, "flapsim_version": __version__, **data}, indent=1))
+        os.replace(tmp, f)
+        return f
+    except OSError:
+        return None
+
+
+def load(k: str, command_type) -> Trim | None:
+    """The cached trim of key ``k`` (its command a ``command_type``), or None."""
+    data = _read("trim", k)
+    if data is None or data.get("command_type") != command_type.__name__:
+        return None
+    try:
         return Trim(command=command_type(**data["command"]), body_pitch=float(data["body_pitch"]),
                     residual=np.array(data["residual"]), derivatives=np.array(data["derivatives"]),
                     weight=float(data["weight"]), beats=int(data["beats"]), evaluations=int(data["evaluations"]))
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
 
 
 def store(k: str, trim: Trim) -> Path | None:
     """Write ``trim`` under key ``k`` (atomically); None when caching is off or the folder is not writable."""
-    d = cache_dir()
-    if d is None:
-        return None
-    data = {"key": k, "flapsim_version": __version__, "command_type": type(trim.command).__name__,
-            "command": dataclasses.asdict(trim.command), "body_pitch": trim.body_pitch,
-            "residual": trim.residual.tolist(), "derivatives": trim.derivatives.tolist(), "weight": trim.weight,
-            "beats": trim.beats, "evaluations": trim.evaluations}
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        f = d / f"trim-{k[:32]}.json"
-        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(data, indent=1))
-        os.replace(tmp, f)
-        return f
-    except OSError:
-        return None
+    return _write("trim", k, {
+        "command_type": type(trim.command).__name__, "command": dataclasses.asdict(trim.command),
+        "body_pitch": trim.body_pitch, "residual": trim.residual.tolist(), "derivatives": trim.derivatives.tolist(),
+        "weight": trim.weight, "beats": trim.beats, "evaluations": trim.evaluations})
 
 
 def load_linear(k: str, trim: Trim):
     """The cached linear hover model (flapsim.hover.linear.LinearModel) of key ``k`` about ``trim``, or None."""
     from .linear import LinearModel
 
-    d = cache_dir()
-    if d is None:
+    data = _read("linear", k)
+    if data is None:
         return None
     try:
-        data = json.loads((d / f"linear-{k[:32]}.json").read_text())
-        if data.get("key") != k:
-            return None
         return LinearModel(A=np.array(data["A"]), B=np.array(data["B"]), Phi=np.array(data["Phi"]),
                            Gamma=np.array(data["Gamma"]), period=float(data["period"]), trim=trim,
                            inputs=tuple(data["inputs"]), input_units=tuple(data["input_units"]))
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return None
 
 
 def store_linear(k: str, lm) -> Path | None:
     """Write linear model ``lm`` under key ``k`` (atomically); None when caching is off or not writable."""
-    d = cache_dir()
-    if d is None:
-        return None
-    data = {"key": k, "flapsim_version": __version__, "A": lm.A.tolist(), "B": lm.B.tolist(), "Phi": lm.Phi.tolist(),
-            "Gamma": lm.Gamma.tolist(), "period": lm.period, "inputs": list(lm.inputs),
-            "input_units": list(lm.input_units)}
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        f = d / f"linear-{k[:32]}.json"
-        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(data))
-        os.replace(tmp, f)
-        return f
-    except OSError:
-        return None
+    return _write("linear", k, {"A": lm.A.tolist(), "B": lm.B.tolist(), "Phi": lm.Phi.tolist(),
+                                "Gamma": lm.Gamma.tolist(), "period": lm.period, "inputs": list(lm.inputs),
+                                "input_units": list(lm.input_units)})

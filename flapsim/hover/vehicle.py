@@ -363,7 +363,7 @@ class Hummingbird:
         """Set the controls at the current time: every servo's from the pattern (returns the targets), or the
         motors' voltages (returns them, V); on the native engine only the pattern's clock (returns None)."""
         if self.native is not None:  # the plugin writes the voltages inside mj_step; the pattern keeps the phase
-            self.pattern._t = float(self.data.time)
+            self.pattern.clock(self.data.time)
             return None
         targets = self.pattern(self.data.time)
         if self.servos is None:
@@ -385,9 +385,8 @@ class Hummingbird:
     def fly(self, steps: int) -> None:
         """``steps`` steps with the command as it is: one ``mj_step(nstep=steps)`` on the native engine."""
         if self.native is not None:
-            self.pattern._t = float(self.data.time)
             self.native.step(self.data, steps)
-            self.pattern._t = float(self.data.time)
+            self.pattern.clock(self.data.time)
         else:
             for _ in range(int(steps)):
                 self.step()
