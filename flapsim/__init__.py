@@ -4,6 +4,10 @@ The physics (:mod:`flapsim.aero`, :mod:`flapsim.wing`) imports numpy only;
 the MuJoCo coupling lives in its own module and is imported when asked for.
 """
 
+from ._kernel_cache import refresh as _refresh_kernel_cache
+
+_refresh_kernel_cache()  # numba's cache does not see an edit of a kernel's callees (see flapsim._kernel_cache)
+
 from .aero import (
     COMPONENT_NAMES,
     AeroConfig,

@@ -172,3 +172,21 @@ def test_the_report_counts_wingbeats_whatever_the_maps_period(model):
     beats = re.search(r"\(beats: period (\d+)", next(ln for ln in text.splitlines() if "unstable oscillatory" in ln))
     assert int(beats.group(1)) == round(osc.period_s * f)
     assert "from the one-wingbeat map" in model.report()
+
+
+def test_a_negative_multiplier_is_folded_to_its_magnitude_and_nothing_else_moves():
+    """A map with a real negative eigenvalue (no real logarithm) becomes one whose eigenvalues are the same but
+    that one, now its magnitude; its eigenvectors are unchanged, and a map without one is returned as is."""
+    from flapsim.hover.linear import fold_negative
+
+    rng = np.random.default_rng(3)
+    V = rng.normal(size=(4, 4))
+    lam = np.array([-0.34, 0.70, 1.05, 0.97])
+    M = V @ np.diag(lam) @ np.linalg.inv(V)
+    F, folded = fold_negative(M)
+    assert folded == pytest.approx([-0.34])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(F).real), np.sort(np.abs(lam)), rtol=1e-9)
+    np.testing.assert_allclose(F @ V[:, 1:], V[:, 1:] * lam[1:], atol=1e-9)  # the other modes: untouched
+    np.testing.assert_allclose(F @ V[:, 0], 0.34 * V[:, 0], atol=1e-9)
+    same, none = fold_negative(np.diag([0.5, 0.9]))
+    assert none == [] and np.array_equal(same, np.diag([0.5, 0.9]))

@@ -150,19 +150,73 @@ def test_reversal_resets_the_wake_state():
         L = aero.step(st, kin, dt)
         if L.reversal:
             assert L.stroke == 1
-            # s holds only this step's distance
+            # where in the step: the reference TE's displacement over the last step and this one cross zero
+            dx = st.x_ref_prev - before.x_ref_prev
+            frac = before.dx_prev / (before.dx_prev - dx)
+            assert 0.0 <= frac <= 1.0 and before.dx_prev * dx < 0
+            assert st.t_reversal == pytest.approx(before.time + frac * dt, rel=1e-12)
+            # s holds only the distance since the reversal
             ds = 0.5 * (np.hypot(kin.u_P, kin.u_N) + before.speed_prev) * dt / WING.b
-            np.testing.assert_allclose(L.s, ds, rtol=1e-12)
-            # Wagner: restarted, then fed only this step's change of input
-            du = st.wagner.u_prev - before.wagner.u_prev
+            np.testing.assert_allclose(L.s, (1.0 - frac) * ds, rtol=1e-12)
+            # Wagner: restarted at the reversal, then fed only the change of input after it (the input is
+            # linear in the step: (1 - frac) of the step's change, over (1 - frac) of its distance)
+            du_all = st.wagner.u_prev - before.wagner.u_prev
+            du = (1.0 - frac) * du_all
             A, b = np.array(WAGNER["paper"].A), np.array(WAGNER["paper"].b)
-            z = np.multiply.outer(ds, b)
+            z = np.multiply.outer((1.0 - frac) * ds, b)
             expect = -(du[:, None] * A * (-np.expm1(-z) / z)).sum(axis=1)
+            # ... plus, weighted by frac, what the restart forgot: the states at the reversal, decayed to the
+            # step's end (so that the step's load tends to the unrestarted one as the reversal nears its end)
+            x_rev = _at_reversal(before.wagner, st.wagner, frac, ds)
+            expect += -frac * (x_rev * np.exp(-z)).sum(axis=1)
             np.testing.assert_allclose(L.components["wagner"].F_N, expect * WING.dr, rtol=1e-10, atol=1e-14)
             assert st.wake.count == 1
             break
     else:
         pytest.fail("no reversal detected in 400 steps")
+
+
+def _at_reversal(before, after, frac, ds):
+    """The states of an indicial function advanced from ``before`` to the reversal at ``frac`` of the step:
+    ``frac ds`` semichords (per strip), the input a linear fraction of the step's change (``after.u_prev``)."""
+    A, b = before._A, before._b
+    z0 = np.multiply.outer(frac * ds, b)
+    du = frac * (after.u_prev - before.u_prev)
+    return before.x * np.exp(-z0) + du[:, None] * A * np.divide(-np.expm1(-z0), z0, out=np.ones_like(z0),
+                                                                 where=z0 > 1e-300)
+
+
+def _mean_lift_shifted(aero, eps, dt, cycles=5):
+    """Mean lift (N) of the last two cycles of ``cycles``, the motion started ``eps`` steps late in its phase."""
+    st = aero.initial_state()
+    n = int(round(1 / F / dt))
+    lift = []
+    for i in range(cycles * n):
+        kin = StripKinematics.from_angles(aero.wing, **harmonic((i + eps) * dt))
+        lift.append(aero.step(st, kin, dt).vertical())
+    return float(np.mean(lift[-2 * n:]))
+
+
+def test_the_reversal_moves_continuously_with_the_motion(monkeypatch):
+    """The same periodic motion sampled at instants shifted by a fraction of a step: the mean lift moves
+    smoothly with the shift, for the reversal is located within the step, so the restart, its load and the
+    stroke's duration move continuously with the motion.  Placed at the step that detects it instead (the
+    fraction forced to 0: the earlier rule), the mean jumps where a reversal crosses a step's end.  (The
+    primary wake only: which filament the reversal step's shed vorticity joins is still decided per step.)"""
+    aero = WingAero(WING, rho=880.0, backend="reference",  # (the rule is patched in the numpy path)
+                    config=AeroConfig(components=Components(kussner=False)))
+    dt = 1 / F / 60
+    shifts = np.linspace(0.0, 1.0, 21)
+
+    def worst_jump():
+        lifts = np.array([_mean_lift_shifted(aero, e, dt) for e in shifts])
+        return float(np.abs(np.diff(lifts)).max() / np.mean(lifts))  # largest change between neighbours
+
+    smooth = worst_jump()
+    monkeypatch.setattr(WingAero, "_reversal", staticmethod(lambda dx_prev, dx: 0.0))
+    stepped = worst_jump()
+    assert smooth < 1e-3, smooth  # measured 1.5e-4: the smooth change of the sampling over 1/20 step
+    assert stepped > 5e-3, stepped  # measured 1.0e-2: the earlier rule's jump
 
 
 def test_secondary_wake_drops_by_the_downwash_each_reversal():
@@ -344,13 +398,16 @@ def test_kelvin_and_the_sign_of_the_returning_wake(shedding):
     st = aero.initial_state()
     kussner_lift = []
     before_gamma = st.gamma_prev.copy()
-    lag = np.zeros(WING.n_strips)
     discarded = np.zeros(WING.n_strips)
     for i in range(1400):
         kin = StripKinematics.from_angles(WING, **harmonic(i * dt))
+        prev = st.copy()
         L = aero.step(st, kin, dt)
-        if L.reversal:
-            discarded += lag
+        if L.reversal:  # the lag at the reversal's instant, within the step
+            frac = prev.dx_prev / (prev.dx_prev - (st.x_ref_prev - prev.x_ref_prev))
+            ds = 0.5 * (np.hypot(kin.u_P, kin.u_N) + prev.speed_prev) * dt / WING.b
+            discarded -= sum(_at_reversal(a, b, frac, ds).sum(axis=1)
+                             for a, b in ((prev.wagner_circ, st.wagner_circ), (prev.kussner_circ, st.kussner_circ)))
         if L.stroke == 1 and L.reversal:
             # the first filament holds all circulation shed in stroke 1: -(bound, counter-clockwise)
             np.testing.assert_allclose(st.wake.gamma[0].sum(axis=0), before_gamma, rtol=1e-9)

@@ -49,9 +49,9 @@ CFG_ON_W, CFG_ON_K = CFG["on_wagner"], CFG["on_kussner"]
 DESCENT_SELF, DESCENT_MOMENTUM, DESCENT_WAKELESS, DESCENT_FIXED = range(4)
 
 # WakeState.sc slots, in the order WakeState defines them, and SecondaryWake.meta slots
-_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN, _WLIMPULSE = (
+_STEPS, _TIME, _DIR, _XREF, _TREV, _STROKES, _DOWNWASH, _IMPULSE, _TMIN, _TMAX, _HISTN, _WLIMPULSE, _DXPREV = (
     _SCALARS.index(n) for n in ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
-                                "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse"))
+                                "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse", "dx_prev"))
 _COUNT, _HEAD, _LEN, _BW = range(4)  # SecondaryWake.meta: count, head, _len, _bw
 
 
@@ -169,7 +169,8 @@ def _self_induced(wgt, wxt, wzv, count, i, delta2, w_out, G, X, Z):
 def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
                    wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
     """WingAero._finish_stroke: the stroke's filament closed (SecondaryWake.close_stroke), the filaments moved
-    down (Descent: self-induced, or u_i T/2 with u_i of eq. 118, errata A8, A9), the indicial states restarted."""
+    down (Descent: self-induced, or u_i T/2 with u_i of eq. 118, errata A8, A9) at the reversal's ``time``; the
+    indicial states restart in aero_step, per strip, at that instant (_restart_within)."""
     duration = time - sc[_TREV]
     hist[0, :] = hist[1, :]
     hist[1, 0] = sc[_IMPULSE]
@@ -239,27 +240,56 @@ def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_pr
     bound = cfg[CFG_SHED] != 0.0
     on_w, on_k = cfg[CFG_ON_W] != 0.0, cfg[CFG_ON_K] != 0.0
     for i in range(n):
-        if bound:  # the restart's jump of the circulation's lag is not shed (Shedding.BOUND)
-            if on_w:
-                for j in range(wagc_x.shape[1]):
-                    gamma_prev[i] += wagc_x[i, j]
-            if on_k:
-                for j in range(kusc_x.shape[1]):
-                    gamma_prev[i] += kusc_x[i, j]
         bz[i] = 0.0
-        s[i] = 0.0
-        for j in range(wag_x.shape[1]):
-            wag_x[i, j] = 0.0
-            wagc_x[i, j] = 0.0
-        for j in range(kus_x.shape[1]):
-            kus_x[i, j] = 0.0
-            kusc_x[i, j] = 0.0
     sc[_STROKES] += 1.0
     sc[_TREV] = time
     sc[_IMPULSE] = 0.0
     sc[_WLIMPULSE] = 0.0
     sc[_TMIN] = math.inf
     sc[_TMAX] = -math.inf
+
+
+@_jit
+def _restart_within(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, frac, bound, gamma_prev):
+    """The indicial restart of a stroke reversal (Section 6.6) at ``frac`` of the step: strip i's states advance
+    to the reversal (the inputs interpolated linearly, the distance ``frac ds``), the circulation's lag there
+    is kept out of the shedding (Shedding.BOUND, if ``bound``), the states restart keeping the input.
+    Returns the part of the step's output that the restart forgets, weighted by ``frac``, for the caller to
+    add to the restarted output (WingAero._restart_within)."""
+    _advance2(x, u_prev, xc, uc_prev, A, rate, i, u_prev[i] + frac * (u - u_prev[i]),
+              uc_prev[i] + frac * (uc - uc_prev[i]), frac * ds)
+    kept = 0.0
+    for j in range(x.shape[1]):
+        if bound:
+            gamma_prev[i] += xc[i, j]
+        kept -= x[i, j] * math.exp(-((1.0 - frac) * ds) * rate[j])
+        x[i, j] = 0.0
+        xc[i, j] = 0.0
+    return frac * kept
+
+
+@_jit
+def _advance_across(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, reversal, frac, bound, gamma_prev):
+    """_advance2 over the step; at a ``reversal``, restarting at ``frac`` of it (_restart_within) and adding
+    the output the restart forgot, weighted by ``frac``, to the force's output."""
+    if not reversal:
+        return _advance2(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds)
+    kept = _restart_within(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, frac, bound, gamma_prev)
+    y, yc = _advance2(x, u_prev, xc, uc_prev, A, rate, i, u, uc, (1.0 - frac) * ds)
+    return y + kept, yc
+
+
+@_jit
+def _wake_velocity(wgt, wxt, wzv, count, i, xl, zl, d2):
+    """(w_x, w_z), m/s, that the ``count`` filaments induce at (xl, zl) on strip i (wake.induced_velocity)."""
+    wx = 0.0
+    wz = 0.0
+    for k in range(count):
+        dz = zl - wzv[k, 0, i]
+        sq, sx = _filament_sums(wgt[k, i], wxt[k, i], xl, dz * dz + d2)
+        wx -= sq * dz
+        wz += sx
+    return wx / TWO_PI, wz / TWO_PI  # Gamma/(2 pi) (-(z - zv), x - xv) / (d^2 + delta^2)
 
 
 @_jit
@@ -367,18 +397,35 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
     x_h0 = theta  # x_h = r theta, z_h = -r sin psi (unrolled stroke plane, flapsim.aero.wake)
     spsi = math.sin(psi)
 
-    # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6)
+    # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6), located within the
+    # step: its velocity, the displacement over each step, crosses zero at ``frac`` of this step (linear
+    # interpolation of the last two displacements, each read at its step's middle, placed half a step later).
+    # The reversal's instant, and with it the restart, the stroke's duration and the wake the step sees, then
+    # move continuously with the wing's motion instead of jumping a whole step (see WingAero._reversal).
     reversal = 0
+    frac = 0.0
     x_ref = r[ref] * x_h0 + te_arm[ref] * math.cos(beta[ref])
+    count0 = int(meta[_COUNT])
+    w_pre = np.zeros((2, 0))
     if not first:
         dx = x_ref - sc[_XREF]
         d = 0.0 if abs(dx) <= 1e-12 * cfg[CFG_R] else (1.0 if dx > 0.0 else -1.0)
         if d != 0.0 and sc[_DIR] != 0.0 and d != sc[_DIR]:
             reversal = 1
+            dp = sc[_DXPREV]
+            frac = min(max(dp / (dp - dx), 0.0), 1.0)
+            # the wake before the stroke closes, at every strip's LE (blended with the one after, below)
+            w_pre = np.zeros((2, n))
+            for i in range(n):
+                cb_, sb_ = math.cos(beta[i]), math.sin(beta[i])
+                w_pre[0, i], w_pre[1, i] = _wake_velocity(wgt, wxt, wzv, count0, i,
+                                                          r[i] * x_h0 - le_arm[i] * cb_,
+                                                          r[i] * -spsi + le_arm[i] * sb_, delta[i] * delta[i])
             _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
-                           wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time)
+                           wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time - (1.0 - frac) * dt)
         if d != 0.0:
             sc[_DIR] = d
+            sc[_DXPREV] = dx
     sc[_XREF] = x_ref
 
     # ---- the shedding buffer: merge in place when full (SecondaryWake._compact)
@@ -429,7 +476,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             ds = 0.0
         else:
             ds = (speed + speed_prev[i]) * (0.5 * dt) / bi
-            s[i] += ds
+            s[i] = (1.0 - frac) * ds if reversal else s[i] + ds
         speed_prev[i] = speed
         # primary wake: Wagner (Sections 6.2, 6.6)
         F = 2.0 * PI * rh * bi * uP * u_Nr
@@ -443,21 +490,15 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         else:
             base = F
         gamma = TWO_PI * bi * u_Nr  # quasi-steady bound circulation, eqs. (19)-(20)
-        y_w, g_w = _advance2(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds)
+        y_w, g_w = _advance_across(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds, reversal, frac,
+                                   shed_bound and on_w, gamma_prev)
         # secondary wakes at the LE through Küssner (A7, A8)
-        if count:
-            xl = x_h - le_arm[i] * cb
-            zl = z_h + le_arm[i] * sb
-            d2 = delta[i] * delta[i]
-            wx = 0.0
-            wz = 0.0
-            for k in range(count):
-                dz = zl - wzv[k, 0, i]
-                sq, sx = _filament_sums(wgt[k, i], wxt[k, i], xl, dz * dz + d2)
-                wx -= sq * dz
-                wz += sx
-            wx /= TWO_PI  # wake.induced_velocity: Gamma/(2 pi) (-(z - zv), x - xv) / (d^2 + delta^2)
-            wz /= TWO_PI
+        if count or (reversal and count0):
+            wx, wz = _wake_velocity(wgt, wxt, wzv, count, i, x_h - le_arm[i] * cb, z_h + le_arm[i] * sb,
+                                    delta[i] * delta[i])
+            if reversal:  # the step sees the wake before the close for the part of it before the reversal
+                wx += frac * (w_pre[0, i] - wx)
+                wz += frac * (w_pre[1, i] - wz)
             wn = wx * sb + wz * cb  # eq. (121)
             dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, sweep[i], rh, exact, turn, pol_on, vertical) - base
         else:
@@ -465,7 +506,8 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             dF_K = 0.0
         w_N[i] = wn
         dg_k = TWO_PI * bi * wn
-        y_k, g_k = _advance2(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, dg_k, ds)
+        y_k, g_k = _advance_across(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, dg_k, ds, reversal, frac,
+                                   shed_bound and on_k, gamma_prev)
         y_k += dF_K  # Duhamel with the full psi'_K (errata A7)
         # shed vorticity into the stroke's buffer (Kelvin; Shedding)
         if shed_bound:

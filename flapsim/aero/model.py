@@ -485,7 +485,7 @@ class WingLoads:
 
 #: Scalars of a WakeState, in the order of its ``sc`` array (shared with flapsim.aero.compiled).
 _SCALARS = ("steps", "time", "direction", "x_ref_prev", "t_reversal", "strokes", "downwash",
-            "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse")
+            "lift_impulse", "theta_min", "theta_max", "hist_n", "wakeless_impulse", "dx_prev")
 _HIST_N = _SCALARS.index("hist_n")
 _INT_SCALARS = {"steps", "direction", "strokes"}
 
@@ -558,6 +558,7 @@ class WakeState:
     theta_min = _scalar(8, "theta_min")  # of the current stroke, rad
     theta_max = _scalar(9, "theta_max")
     wakeless_impulse = _scalar(11, "wakeless_impulse")  # of the current stroke, N s (quasi-steady + Polhamus)
+    dx_prev = _scalar(12, "dx_prev")  # the reference TE's last non-zero displacement over a step, m
 
     def copy(self) -> "WakeState":
         new = WakeState.__new__(WakeState)
@@ -724,16 +725,22 @@ class WingAero:
         x_te = x_h + self._te_arm * cb
         z_te = z_h - self._te_arm * sb
 
-        # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6)
-        reversal = False
+        x_le = x_h - self._le_arm * cb
+        z_le = z_h + self._le_arm * sb
+
+        # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6), within the step
+        reversal, frac, w_pre = False, 0.0, None
         if not first:
             dx = x_te[self._ref] - state.x_ref_prev
             d = 0 if abs(dx) <= 1e-12 * self.wing.R else (1 if dx > 0.0 else -1)
             if d and state.direction and d != state.direction:
                 reversal = True
-                self._finish_stroke(state, time)
+                frac = self._reversal(state.dx_prev, dx)
+                w_pre = state.wake.velocity_at(x_le, z_le, self._delta) if state.wake.count else (0.0, 0.0)
+                self._finish_stroke(state, time - (1.0 - frac) * dt)
             if d:
                 state.direction = d
+                state.dx_prev = dx
         state.x_ref_prev = float(x_te[self._ref])
 
         # ---- wakeless components, per unit span: rows of (F_N, F_P, M) ------
@@ -754,29 +761,36 @@ class WingAero:
             ds = np.zeros(n)
         else:
             ds = (speed + state.speed_prev) * (0.5 * dt) / b
-            state.s += ds
+            state.s = (1.0 - frac) * ds if reversal else state.s + ds
         state.speed_prev[:] = speed
+        ds_after = (1.0 - frac) * ds if reversal else ds  # after the restart (a reversal) or the whole step
 
-        # ---- primary wake: Wagner, Duhamel recursively (Sections 6.2, 6.6) ---
+        # ---- the inputs of the indicial states -----------------------------------------------
         base = self._wake_input(u_P, u_N, bd, sb, cb, pol)
-        y_w = state.wagner.advance(base, ds)
-
-        # ---- secondary wakes: Loewy sum at the LE, through Küssner (A7, A8) ---
-        if state.wake.count:
-            x_le = x_h - self._le_arm * cb
-            z_le = z_h + self._le_arm * sb
-            w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)
+        gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # quasi-steady bound circulation, eqs. (19)-(20)
+        if state.wake.count or w_pre is not None:
+            w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta) if state.wake.count else (0.0, 0.0)
+            if reversal:  # the part of the step before the reversal sees the wake before the stroke closed
+                w_x = w_x + frac * (w_pre[0] - w_x)
+                w_z = w_z + frac * (w_pre[1] - w_z)
             w_N = w_x * sb + w_z * cb  # eq. (121) for the induced velocity
             dF_K = self._wake_input(u_P, u_N + w_N, bd, sb, cb) - base
         else:
             w_N = dF_K = self._zeros
-        y_k = dF_K + state.kussner.advance(dF_K, ds)  # Duhamel with the full psi'_K (errata A7)
+        dg_k = (2.0 * math.pi) * b * w_N  # the secondary wake's change of the circulation (u_N -> u_N + w_N)
+        kept_w = kept_k = 0.0
+        if reversal:  # the indicial states restart at the reversal's instant (Section 6.6)
+            kept_w, kept_k = self._restart_within(state, frac, ds, base, gamma, dF_K, dg_k)
+
+        # ---- primary wake: Wagner, Duhamel recursively (Sections 6.2, 6.6) ---
+        y_w = state.wagner.advance(base, ds_after) + kept_w
+
+        # ---- secondary wakes: Loewy sum at the LE, through Küssner (A7, A8) ---
+        y_k = dF_K + state.kussner.advance(dF_K, ds_after) + kept_k  # the full psi'_K (errata A7)
 
         # ---- shed vorticity of this step into the stroke's filament (Kelvin, Section 6.1) ------
-        gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # quasi-steady bound circulation, eqs. (19)-(20)
-        g_w = state.wagner_circ.advance(gamma, ds)  # its Wagner lag, as for the force (eq. 112)
-        dg_k = (2.0 * math.pi) * b * w_N  # the secondary wake's change of it (u_N -> u_N + w_N)
-        g_k = dg_k + state.kussner_circ.advance(dg_k, ds)  # through psi'_K, as for the force (A7)
+        g_w = state.wagner_circ.advance(gamma, ds_after)  # its Wagner lag, as for the force (eq. 112)
+        g_k = dg_k + state.kussner_circ.advance(dg_k, ds_after)  # through psi'_K, as for the force (A7)
         if cfg.shedding is Shedding.BOUND:
             comps = cfg.components
             gamma = gamma + (g_w if comps.wagner else 0.0) + (g_k if comps.kussner else 0.0)
@@ -809,8 +823,50 @@ class WingAero:
         state.time = time
         return loads
 
+    @staticmethod
+    def _reversal(dx_prev: float, dx: float) -> float:
+        """Where in this step the stroke reversed: the fraction of the step before it, in [0, 1].
+
+        The reference TE's velocity is known as its displacement over each step, ``dx_prev`` over the last
+        step and ``dx`` over this one (opposite signs), each read at its step's middle; it crosses zero
+        where the line through the two does, and the reversal is placed half a step after that, so that it
+        lies within this step.  The reversal's instant, and with it the indicial restart, the stroke's
+        duration and the wake that the step sees, then move continuously with the wing's motion: placed
+        at the step that detects it, they jumped by a whole step as the motion moved across a step's end,
+        and a free pitch hinge on its stops (the robot) wandered by ~1 % from one wingbeat to the next.
+        """
+        return min(max(dx_prev / (dx_prev - dx), 0.0), 1.0)
+
+    def _restart_within(self, state: WakeState, frac: float, ds: np.ndarray, base, gamma, dF_K, dg_k) -> None:
+        """The indicial restart of a stroke reversal (Section 6.6) at ``frac`` of the step: the states advance to
+        the reversal (their inputs interpolated linearly in the step, ``frac ds`` semichords), the
+        circulation's lag there is kept out of the shedding (Shedding.BOUND: the restart's jump is not shed),
+        and the states restart keeping their input; the rest of the step follows as usual.
+
+        The load of this step is sampled after the restart; the fraction ``frac`` of the step before the
+        reversal keeps the response the restart forgot (each state's part at the reversal, decayed over the
+        rest of the step).  Returns that part of the Wagner and Küssner outputs (per strip, their units),
+        added to the restarted outputs: as ``frac`` goes to 1 the step's load is the
+        unrestarted one, that of the step before a reversal at the start of the next, so the load too
+        moves continuously with the reversal."""
+        comps = self.config.components
+        bound = self.config.shedding is Shedding.BOUND
+        kept = []
+        for ind, circ, u, uc, on in ((state.wagner, state.wagner_circ, base, gamma, comps.wagner),
+                                     (state.kussner, state.kussner_circ, dF_K, dg_k, comps.kussner)):
+            ind.advance(ind.u_prev + frac * (u - ind.u_prev), frac * ds)
+            lag = circ.advance(circ.u_prev + frac * (uc - circ.u_prev), frac * ds)
+            if bound and on:
+                state.gamma_prev -= lag
+            decay = np.exp(-np.multiply.outer((1.0 - frac) * ds, ind._b))
+            kept.append(-frac * (ind.x * decay).sum(axis=1))  # (y = -sum x) the output the restart forgets
+            ind.restart()
+            circ.restart()
+        return kept[0], kept[1]
+
     def _finish_stroke(self, state: WakeState, time: float) -> None:
-        """Stroke reversal: the stroke's filament closed, the filaments moved down, the indicial states restarted."""
+        """Stroke reversal at ``time``: the stroke's filament closed, the filaments moved down (the indicial
+        states restart in the step, :meth:`_restart_within`)."""
         cfg = self.config
         duration = time - state.t_reversal
         state._push_history((state.lift_impulse, duration, state.theta_min, state.theta_max, state.wakeless_impulse))
@@ -833,15 +889,6 @@ class WingAero:
                 area = 0.5 * amplitude * (R * R - r_in * r_in)
                 state.downwash = momentum_downwash(impulse / span if span > 0 else 0.0, self.rho, area)
             wake.descend(-state.downwash * duration)  # drop u_i T/2 (A8)
-        if cfg.shedding is Shedding.BOUND:  # the restart's jump of the lag is not shed (see Shedding)
-            comps = cfg.components
-            if comps.wagner:
-                state.gamma_prev -= state.wagner_circ.output()
-            if comps.kussner:
-                state.gamma_prev -= state.kussner_circ.output()
-        for ind in (state.wagner, state.kussner, state.wagner_circ, state.kussner_circ):
-            ind.restart()
-        state.s[:] = 0.0
         state.strokes += 1
         state.t_reversal = time
         state.lift_impulse = 0.0

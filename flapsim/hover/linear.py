@@ -36,7 +36,7 @@ from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
 
 __all__ = ["STATES", "STATE_UNITS", "INPUTS", "INPUT_UNITS", "CONTROLS", "LinearModel", "Mode", "linearise", "lqr",
-           "LQRHover", "LQRWeights", "expm", "logm"]
+           "LQRHover", "LQRWeights", "expm", "logm", "fold_negative"]
 
 STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 STATE_UNITS = ("m", "m", "m", "m/s", "m/s", "m/s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s")
@@ -296,9 +296,29 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
     T = beats / trim.command.frequency
     M = np.eye(n + k)
     M[:n, :n], M[:n, n:] = Phi, Gamma
+    M, folded = fold_negative(M)
+    if folded and progress:
+        progress(f"linearise: multiplier(s) {', '.join(f'{v:+.3f}' for v in folded)} per {beats} wingbeat(s) "
+                 "folded to their magnitude (see fold_negative)")
     L = logm(M) / T
     return LinearModel(A=L[:n, :n], B=L[:n, n:], Phi=Phi, Gamma=Gamma, period=T, trim=trim, inputs=inputs,
                        input_units=tuple(units))
+
+
+def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
+    """``M`` with each real eigenvalue <= 0 replaced by its magnitude, and the values replaced.
+
+    A map's real negative multiplier has no real generator: the deviation flips sign every sample.  The
+    robot's one-wingbeat map has one (its yaw rate, -0.34 per wingbeat, measured with the reversal placed
+    within the step: a yaw-rate deviation is gone within about a wingbeat and comes back reversed).  Folded to its
+    magnitude it becomes a subsidence that decays as fast per wingbeat, which is what a controller that
+    acts once per wingbeat or slower sees of it; the rest of the map is unchanged (same eigenvectors)."""
+    w, V = np.linalg.eig(M)
+    neg = (np.abs(w.imag) <= 1e-12 * np.maximum(1.0, np.abs(w))) & (w.real <= 0.0)
+    if not neg.any():
+        return M, []
+    w2 = np.where(neg, np.maximum(np.abs(w.real), 1e-12), w)
+    return np.real(V @ np.diag(w2) @ np.linalg.inv(V)), [float(v) for v in w.real[neg]]
 
 
 # ---- LQR -----------------------------------------------------------------------------------------------
