@@ -188,11 +188,13 @@ def _hover_wall() -> dict:
     with tempfile.TemporaryDirectory(prefix="flapsim-bench-cache-") as tmp:
         os.environ["FLAPSIM_CACHE_DIR"] = tmp
         try:
-            sim._TRIMS.clear()  # this process's memory of trims too
+            sim._TRIMS.clear()  # this process's memory of trims and linear models too
+            sim._LINEAR.clear()
             t0 = time.perf_counter()
             r = sim.run(scenario.load("hover"))
             cold = time.perf_counter() - t0
             sim._TRIMS.clear()
+            sim._LINEAR.clear()  # the warm run reads both from the disk cache, as a new process would
             t0 = time.perf_counter()
             sim.run(scenario.load("hover"))
             warm = time.perf_counter() - t0

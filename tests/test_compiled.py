@@ -94,6 +94,9 @@ def test_backends_share_the_state_and_can_be_swapped_mid_run():
     assert plain.strokes >= 4
     np.testing.assert_allclose(lm._total, lp._total, rtol=1e-10, atol=1e-12 * np.abs(lp._total).max())
     assert mixed.copy().strokes == plain.strokes
+    # the state's arrays keep their identity (the compiled step writes into the ones it was given)
+    np.testing.assert_allclose(mixed.s, plain.s, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(lm.s, lp.s, rtol=1e-10, atol=1e-12)
 
 
 def test_unknown_backend_is_rejected_by_name():

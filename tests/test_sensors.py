@@ -103,3 +103,47 @@ def test_sampled_sensors_say_when_they_next_sample_and_ideal_ones_that_they_samp
     for t, _, _ in _stream(s, 0.0012):
         pass
     assert s.next_due() == pytest.approx(0.002, abs=1e-9)  # the IMU's next 1 kHz sample after 0.0011 s
+
+
+class _PerStep:
+    """A stand-in viewer: the runner steps one at a time while one is open (nothing is shown)."""
+
+    def __init__(self, m, d):
+        pass
+
+    def is_running(self):
+        return True
+
+    def sync(self):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_the_stretch_runner_updates_the_controller_on_the_steps_a_per_step_run_does():
+    """Native stretches between the sensors' sample times: the controller's updates land on the same steps as
+    when the runner steps one at a time (the drive's clock after a stretch is where a single step leaves it)."""
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+
+    sc = scenario_mod.load("hover")
+    a = sim.run(sc, seconds=0.3)
+    b = sim.run(sc, seconds=0.3, viewer={"launch": _PerStep, "slowdown": 1e-9})
+    assert len(a.t) == len(b.t) > 15
+    np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-9)
+
+
+def test_a_push_at_the_start_is_part_of_the_release_on_the_native_step():
+    """A push event at t = 0 (the validator allows it) flies on the native step: the kick moves the vehicle
+    by about its velocity times the time, against the same run without it."""
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+
+    sc = scenario_mod.load("hover")
+    pushed = dataclasses.replace(sc, events=({"t": 0.0, "kind": "push", "velocity": (0.3, 0.0, 0.0)},))
+    a, b = sim.run(sc, seconds=0.05), sim.run(pushed, seconds=0.05)
+    dx = b.position[-1, 0] - a.position[-1, 0]
+    assert dx == pytest.approx(0.3 * (b.t[-1] - b.t[0]), rel=0.3), dx

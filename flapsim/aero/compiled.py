@@ -166,8 +166,7 @@ def _self_induced(wgt, wxt, wzv, count, i, delta2, w_out, G, X, Z):
 
 
 @_jit
-def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
-                   wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
+def _finish_stroke(cfg, geo, sc, hist, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time):
     """WingAero._finish_stroke: the stroke's filament closed (SecondaryWake.close_stroke), the filaments moved
     down (Descent: self-induced, or u_i T/2 with u_i of eq. 118, errata A8, A9) at the reversal's ``time``; the
     indicial states restart in aero_step, per strip, at that instant (_restart_within)."""
@@ -180,7 +179,7 @@ def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_pr
     hist[1, 4] = sc[_WLIMPULSE]
     sc[_HISTN] = min(sc[_HISTN] + 1.0, 2.0)
     K = wg.shape[0]
-    n = s.shape[0]
+    n = bz.shape[0]
     # close the stroke: its filament at the mean shedding height
     L = int(meta[_LEN])
     if L:
@@ -237,8 +236,6 @@ def _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_pr
             for i in range(n):
                 wzv[k, 0, i] -= drop
     sc[_DOWNWASH] = u_i
-    bound = cfg[CFG_SHED] != 0.0
-    on_w, on_k = cfg[CFG_ON_W] != 0.0, cfg[CFG_ON_K] != 0.0
     for i in range(n):
         bz[i] = 0.0
     sc[_STROKES] += 1.0
@@ -405,8 +402,6 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
     reversal = 0
     frac = 0.0
     x_ref = r[ref] * x_h0 + te_arm[ref] * math.cos(beta[ref])
-    count0 = int(meta[_COUNT])
-    w_pre = np.zeros((2, 0))
     if not first:
         dx = x_ref - sc[_XREF]
         d = 0.0 if abs(dx) <= 1e-12 * cfg[CFG_R] else (1.0 if dx > 0.0 else -1.0)
@@ -414,15 +409,15 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             reversal = 1
             dp = sc[_DXPREV]
             frac = min(max(dp / (dp - dx), 0.0), 1.0)
-            # the wake before the stroke closes, at every strip's LE (blended with the one after, below)
-            w_pre = np.zeros((2, n))
+            # the normal velocity the wake induces before the stroke closes, at every strip's LE, kept in the
+            # w_N output until the strip loop blends it with the one after the close
+            count0 = int(meta[_COUNT])
             for i in range(n):
                 cb_, sb_ = math.cos(beta[i]), math.sin(beta[i])
-                w_pre[0, i], w_pre[1, i] = _wake_velocity(wgt, wxt, wzv, count0, i,
-                                                          r[i] * x_h0 - le_arm[i] * cb_,
-                                                          r[i] * -spsi + le_arm[i] * sb_, delta[i] * delta[i])
-            _finish_stroke(cfg, geo, sc, hist, wag_x, kus_x, wagc_x, kusc_x, s, gamma_prev,
-                           wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time - (1.0 - frac) * dt)
+                wx, wz = _wake_velocity(wgt, wxt, wzv, count0, i, r[i] * x_h0 - le_arm[i] * cb_,
+                                        r[i] * -spsi + le_arm[i] * sb_, delta[i] * delta[i])
+                w_N[i] = wx * sb_ + wz * cb_
+            _finish_stroke(cfg, geo, sc, hist, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time - (1.0 - frac) * dt)
         if d != 0.0:
             sc[_DIR] = d
             sc[_DXPREV] = dx
@@ -493,13 +488,12 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         y_w, g_w = _advance_across(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds, reversal, frac,
                                    shed_bound and on_w, gamma_prev)
         # secondary wakes at the LE through Küssner (A7, A8)
-        if count or (reversal and count0):
+        if count:  # (a reversal closes a stroke that shed: count >= 1 after it)
             wx, wz = _wake_velocity(wgt, wxt, wzv, count, i, x_h - le_arm[i] * cb, z_h + le_arm[i] * sb,
                                     delta[i] * delta[i])
-            if reversal:  # the step sees the wake before the close for the part of it before the reversal
-                wx += frac * (w_pre[0, i] - wx)
-                wz += frac * (w_pre[1, i] - wz)
             wn = wx * sb + wz * cb  # eq. (121)
+            if reversal:  # the step sees the wake before the close for the part of it before the reversal
+                wn += frac * (w_N[i] - wn)
             dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, sweep[i], rh, exact, turn, pol_on, vertical) - base
         else:
             wn = 0.0

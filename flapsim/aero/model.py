@@ -729,14 +729,15 @@ class WingAero:
         z_le = z_h + self._le_arm * sb
 
         # ---- stroke reversal: the TE of the max-chord strip changes direction (errata A6), within the step
-        reversal, frac, w_pre = False, 0.0, None
+        reversal, frac = False, 0.0
         if not first:
             dx = x_te[self._ref] - state.x_ref_prev
             d = 0 if abs(dx) <= 1e-12 * self.wing.R else (1 if dx > 0.0 else -1)
             if d and state.direction and d != state.direction:
                 reversal = True
                 frac = self._reversal(state.dx_prev, dx)
-                w_pre = state.wake.velocity_at(x_le, z_le, self._delta) if state.wake.count else (0.0, 0.0)
+                w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)  # the wake before the close
+                w_N_pre = w_x * sb + w_z * cb
                 self._finish_stroke(state, time - (1.0 - frac) * dt)
             if d:
                 state.direction = d
@@ -761,19 +762,20 @@ class WingAero:
             ds = np.zeros(n)
         else:
             ds = (speed + state.speed_prev) * (0.5 * dt) / b
-            state.s = (1.0 - frac) * ds if reversal else state.s + ds
         state.speed_prev[:] = speed
-        ds_after = (1.0 - frac) * ds if reversal else ds  # after the restart (a reversal) or the whole step
+        ds_after = (1.0 - frac) * ds  # after the restart (a reversal: frac of the step before it) or the whole step
+        if reversal:
+            state.s[:] = 0.0
+        state.s += ds_after
 
         # ---- the inputs of the indicial states -----------------------------------------------
         base = self._wake_input(u_P, u_N, bd, sb, cb, pol)
         gamma = (2.0 * math.pi) * b * (u_N + b * bd * (0.5 - a))  # quasi-steady bound circulation, eqs. (19)-(20)
-        if state.wake.count or w_pre is not None:
-            w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta) if state.wake.count else (0.0, 0.0)
-            if reversal:  # the part of the step before the reversal sees the wake before the stroke closed
-                w_x = w_x + frac * (w_pre[0] - w_x)
-                w_z = w_z + frac * (w_pre[1] - w_z)
+        if state.wake.count:  # (a reversal closes a stroke that shed: count >= 1 after it)
+            w_x, w_z = state.wake.velocity_at(x_le, z_le, self._delta)
             w_N = w_x * sb + w_z * cb  # eq. (121) for the induced velocity
+            if reversal:  # the part of the step before the reversal sees the wake before the stroke closed
+                w_N = w_N + frac * (w_N_pre - w_N)
             dF_K = self._wake_input(u_P, u_N + w_N, bd, sb, cb) - base
         else:
             w_N = dF_K = self._zeros
@@ -832,12 +834,15 @@ class WingAero:
         where the line through the two does, and the reversal is placed half a step after that, so that it
         lies within this step.  The reversal's instant, and with it the indicial restart, the stroke's
         duration and the wake that the step sees, then move continuously with the wing's motion: placed
-        at the step that detects it, they jumped by a whole step as the motion moved across a step's end,
-        and a free pitch hinge on its stops (the robot) wandered by ~1 % from one wingbeat to the next.
+        at the step that detects it, they jumped by a whole step as the motion moved across a step's end
+        (the robot held at its trim pose: per-wingbeat lift varying by 0.52 %, now 0.34 %).  Still booked
+        per step: which filament the reversal step's shed vorticity joins, and to which stroke its lift
+        impulse and stroke angle count (Descent.MOMENTUM and WAKELESS_MOMENTUM read those).
         """
         return min(max(dx_prev / (dx_prev - dx), 0.0), 1.0)
 
-    def _restart_within(self, state: WakeState, frac: float, ds: np.ndarray, base, gamma, dF_K, dg_k) -> None:
+    def _restart_within(self, state: WakeState, frac: float, ds: np.ndarray, base, gamma, dF_K,
+                        dg_k) -> tuple[np.ndarray, np.ndarray]:
         """The indicial restart of a stroke reversal (Section 6.6) at ``frac`` of the step: the states advance to
         the reversal (their inputs interpolated linearly in the step, ``frac ds`` semichords), the
         circulation's lag there is kept out of the shedding (Shedding.BOUND: the restart's jump is not shed),

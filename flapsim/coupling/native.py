@@ -57,7 +57,7 @@ S = {name: i for i, name in enumerate((
     "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t",
     "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0",
     "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
-    "lift_impulse", "work", "accum_t", "fingerprint", "first",
+    "lift_impulse", "work", "fingerprint", "first",
     "hold", "hold_qadr", "hold_vadr", *(f"hold_q{i}" for i in range(7)), *(f"hold_v{i}" for i in range(6)),
 ))}
 NS = 64  # header size
@@ -141,7 +141,7 @@ def _offsets_tuple() -> tuple:
  P_T0) = (S[k] for k in ("pending", "have_prev", "t_prev", "status", "steps", "error", "error_t", "drive", "amplitude",
                          "differential", "bias", "split_cycle", "frequency", "t0"))
 P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
-P_LIFT, P_WORK, P_ACCT, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "accum_t", "fingerprint", "first"))
+P_LIFT, P_WORK, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "fingerprint", "first"))
 P_HOLD, P_HQADR, P_HVADR, P_HQ, P_HV = S["hold"], S["hold_qadr"], S["hold_vadr"], S["hold_q0"], S["hold_v0"]
 _BADK, _BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
 
@@ -244,7 +244,7 @@ def _step(m, d, instance, O):
         have = False  # time went back without the plugin state (a user's restore): start afresh
     if not have:  # the first step: from the initial state, whenever (and whether) the reset ran
         _reset_wings(c, st)
-        for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK, P_ACCT):
+        for k in (P_STATUS, P_STEPS, P_ERR, P_ERRT, P_LIFT, P_WORK):
             st[k] = 0.0
     nv = int(c[C_NV])
     dt = t - st[P_TPREV] if have else 0.0
@@ -301,7 +301,6 @@ def _step(m, d, instance, O):
                  + xfrc[b, 3] * wx + xfrc[b, 4] * wy + xfrc[b, 5] * wz) * h
     st[P_LIFT] += lift * h
     st[P_WORK] += work
-    st[P_ACCT] += h
     if (bits & (_BADK | _BADL)) != 0 and st[P_ERR] == 0.0:
         st[P_ERR] = float(bits & (_BADK | _BADL))
         st[P_ERRT] = t
@@ -550,7 +549,6 @@ class NativeAerodynamics:
         self._psadr = int(model.plugin_stateadr[self._instance])
         self.nstate = nstate
         self.wings = self.reference.wings
-        self.stab_dofs = self.reference._stab_dofs
         self._badqacc: dict = {}
 
     # -- the state of one MjData ------------------------------------------------------------------------
@@ -561,6 +559,8 @@ class NativeAerodynamics:
     def command(self, data: mujoco.MjData, cmd, *, t0: float | None = None) -> None:
         """Drive ``data``'s motors with the voltage waveform of ``cmd`` (a VoltageCommand) from its next step;
         ``t0``: the waveform's time origin, s (default: keep the current one)."""
+        if int(self._const[C["nmotors"]]) != 2:  # the step writes both motors' controls through raw pointers
+            raise ValueError("command: the model has no motor_left and motor_right actuators to drive")
         st = self.state(data)
         st[S["drive"]] = DRIVE_VOLTAGE
         st[S["amplitude"]], st[S["differential"]], st[S["bias"]], st[S["split_cycle"]] = (
@@ -602,18 +602,14 @@ class NativeAerodynamics:
     def check(self, data: mujoco.MjData) -> None:
         """Raise the error of the steps since the last check: a non-finite wing load or kinematics
         (NonFiniteForceError), or MuJoCo's auto-reset after a bad acceleration (SimulationDivergedError)."""
-        from .session import NonFiniteForceError, SimulationDivergedError
+        from .session import NonFiniteForceError, auto_reset
 
         bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         key = data._address
-        seen = self._badqacc.get(key, 0)
-        if bad < seen:
-            seen = 0  # the counters were cleared (mj_resetData): a user reset
+        diverged = auto_reset(bad, self._badqacc.get(key, 0), data.time, self.model.opt.timestep)
         self._badqacc[key] = bad
-        if bad > seen:
-            raise SimulationDivergedError(
-                f"MuJoCo reset the simulation after a bad acceleration (warning {bad}, now at t = {data.time:.6g} s): "
-                f"it diverged; try a smaller timestep (now {self.model.opt.timestep:g} s)")
+        if diverged is not None:
+            raise diverged
         st = self.state(data)
         err = int(st[S["error"]])
         if err & ERR_STALE:

@@ -72,6 +72,19 @@ class SimulationDivergedError(RuntimeError):
 fastpath_REVERSAL = 1  # the status bit of a stroke reversal (= fastpath.REVERSAL, without importing numba)
 
 
+def auto_reset(bad: int, seen: int, t: float, timestep: float):
+    """The error for MuJoCo's auto-reset after a bad acceleration, or None: ``bad`` is the data's
+    mjWARN_BADQACC count now, ``seen`` the count at the last look (a lower count now: the counters were
+    cleared by mj_resetData, a user reset: counted from 0 again)."""
+    if bad < seen:
+        seen = 0
+    if bad <= seen:
+        return None
+    return SimulationDivergedError(
+        f"MuJoCo reset the simulation after a bad acceleration (warning {bad}, now at t = {t:.6g} s): it "
+        f"diverged; try a smaller timestep (now {timestep:g} s)")
+
+
 _ANNOUNCED = False
 
 
@@ -431,13 +444,10 @@ class Aerodynamics:
                 "(Aerodynamics(model) again for each simulation)")
         self._data_addr = addr
         bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-        if bad < self._badqacc:  # mj_resetData clears the counters: a user reset
-            self._badqacc = bad
-        if bad > self._badqacc:
-            self._badqacc = bad
-            self._error = SimulationDivergedError(
-                f"MuJoCo reset the simulation after a bad acceleration (warning {bad}, now at t = {data.time:.6g} s): "
-                f"it diverged; try a smaller timestep (now {self._h:g} s)")
+        diverged = auto_reset(bad, self._badqacc, data.time, self._h)
+        self._badqacc = bad
+        if diverged is not None:
+            self._error = diverged
             raise self._error
         t = float(data.time)
         eps = 1e-9 * self._h + 1e-12 * abs(t)

@@ -181,9 +181,20 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     # passive hinges and the wake are on their periodic motion when the body is released
     hold_v = d.qvel[:6].copy()  # the scenario's start velocity, held while the wings settle
     hb.hold(sc.hold_beats, tr.command.frequency, velocity=hold_v)
-    hb.release(velocity=hold_v[:3], angular_velocity=hold_v[3:])
+    events = sorted(sc.events, key=lambda e: e["t"])
+    # pushes due at the release are part of it (release ends with the mj_forward that fixes the first step's
+    # loads: a push after it would change the state those loads were computed from)
+    at_start = [e for e in events if e["kind"] == "push" and e["t"] <= 1e-12]
+    events = [e for e in events if not any(e is a for a in at_start)]
+    kick = hold_v[:3] + sum((np.asarray(e["velocity"], dtype=float) for e in at_start), np.zeros(3))
+    native = hb.native
+    if native is not None:  # the plugin's running sums (the wings' vertical impulse and work), before the
+        from ..coupling.native import S as _S  # release's mj_forward adds the first step's
+
+        nst, lift_i, work_i = native.state(d), _S["lift_impulse"], _S["work"]
+        lift_prev, work_prev = nst[lift_i], nst[work_i]
+    hb.release(velocity=kick, angular_velocity=hold_v[3:])
     t0 = float(d.time)
-    mujoco.mj_forward(m, d)
     n = int(round(sim_s / h))
     # The controller runs a whole number of times a wingbeat, at fixed wingbeat phases midway between the
     # stroke reversals at which its commands latch (flapsim.hover.wingbeat.ModulatedWingbeat).  On a
@@ -193,23 +204,16 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     next_tick = (math.floor(hb.pattern.phase * per_beat - 0.5) + 1.5) / per_beat
     update_phases = []
     beat_lift, beat_now, beat_sum, beat_steps = [], None, 0.0, 0  # aerodynamic vertical force per wingbeat
-    events = sorted(sc.events, key=lambda e: e["t"])
     ev_i = 0
     rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy = [], [], [], [], [], []
     power = 0.0
     worst_margin = math.inf
     cmd = start_cmd
-    native = hb.native
     # stretches need the native engine, sensors with sample rates, and nothing that watches every step
     stretches = (native is not None and sensors.next_due() is not None and recorder is None and writer is None
                  and handle is None)
-    freq = float(start_cmd.frequency)
-    drive_t0 = float(getattr(hb.pattern, "t0", 0.0))  # (the voltage drive's origin; stretches need one)
-    if native is not None:
-        from ..coupling.native import S as _S
-
-        nst, lift_i, work_i = native.state(d), _S["lift_impulse"], _S["work"]
-        lift_prev, work_prev = nst[lift_i], nst[work_i]
+    if stretches:  # (a VoltageDrive: the native engine flies the robot)
+        freq, drive_t0 = hb.pattern.frequency, hb.pattern.t0
     wall0 = time.perf_counter()
     last_print = wall0
     try:
@@ -227,7 +231,9 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             # next sample, arrival, controller update, wingbeat boundary or event (nothing changes in between)
             k = 1
             if stretches:
-                due = [sensors.next_due(), drive_t0 + next_tick / freq,
+                # (the update ticks at the first step whose start is past its phase, as in per-step runs: drive()
+                # leaves the clock at the last step's start)
+                due = [sensors.next_due(), drive_t0 + next_tick / freq + h,
                        drive_t0 + (math.floor(hb.pattern.phase) + 1.0) / freq]
                 if ev_i < len(events):
                     due.append(t0 + events[ev_i]["t"])
@@ -283,7 +289,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 mujoco.mj_step(m, d)
             else:
                 mujoco.mj_step(m, d, nstep=k)
-                hb.pattern.clock(d.time)  # the drive's clock at the stretch's end
+                hb.pattern.clock(d.time - h)  # where drive() leaves it after a single step: the last step's start
             if writer is not None:
                 writer.maybe(d)
             if handle is not None and (next_sync is None or d.time >= next_sync - 1e-12):

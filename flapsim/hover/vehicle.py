@@ -236,7 +236,7 @@ class Hummingbird:
         self.aerodynamics = aerodynamics
         self.native = None
         self._wind = wind
-        if aerodynamics == "flapsim" and self.engine == "native":
+        if self.engine == "native":  # (flapsim's aerodynamics: _choose_engine)
             self.native = native.NativeAerodynamics(m, config=config)
             self.aero = self.native.reference  # the wings' declarations and options (not stepped)
         elif aerodynamics == "flapsim":
@@ -279,7 +279,7 @@ class Hummingbird:
             why = "the reference backend is numpy"
         elif callable(wind) and not isinstance(wind, WindProfile):
             why = "a wind function of time (give a WindProfile or a steady wind)"
-        if why is None:
+        if why is None and engine != "python":  # (asked for Python: the plugin is not even registered)
             from ..coupling import native
 
             if not native.available():
@@ -323,7 +323,7 @@ class Hummingbird:
                 na.command(data, command, t0=0.0)
                 self._native_wind()
                 self.pattern.on_command = lambda cmd: na.command(data, cmd)
-        if self.aero is not None:
+        if self.aero is not None and self.native is None:  # (the native state is the MjData's, reset above)
             self.aero.reset()
         mujoco.mj_forward(m, d)
 
@@ -353,7 +353,7 @@ class Hummingbird:
             return
         d = self.data
         v = np.zeros(6) if velocity is None else np.asarray(velocity, dtype=float)
-        self.native.hold(d, self._free_joint, d.qpos[:7].copy(), v)
+        self.native.hold(d, self._free_joint, qvel=v)
         try:
             self.fly(steps)
         finally:
@@ -391,15 +391,10 @@ class Hummingbird:
             for _ in range(int(steps)):
                 self.step()
 
-    def wing_wrench(self, k: int) -> np.ndarray:
-        """The world wrench (force N, torque N m about the wing's COM) that wing ``k`` gets this step."""
-        return self.data.xfrc_applied[self.aero.wings[k].body]
-
     def step(self) -> None:
         self.drive()
         if self.native is not None:
-            mujoco.mj_step(self.model, self.data)
-            self.native.check(self.data)
+            self.native.step(self.data)
         elif self.aero is not None:
             self.aero.step(self.data)
         else:
