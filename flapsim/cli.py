@@ -571,7 +571,8 @@ def main(argv=None) -> int:
                        epilog='examples: flapsim tune --cases tilt:0,push:1 --out out/tuned.toml; flapsim hover out/tuned.toml')
     t.add_argument("--cases", default="tilt:0,tilt:1,push:0,push:1",
                    help="SCENARIO:SEED,... (the seed draws the disturbance's direction and the sensor noise)")
-    t.add_argument("--controller", choices=["cascaded", "lqr"], default="cascaded", help="which gains to tune")
+    t.add_argument("--controller", choices=["auto", "cascaded", "lqr"], default="auto",
+                   help="which gains to tune (auto: the controller the cases' scenarios fly: LQR weights on the robot)")
     t.add_argument("--start", default=None, help="starting gains NAME=VALUE,... (default: the defaults)")
     t.add_argument("--generations", type=int, default=4)
     t.add_argument("--population", type=int, default=8, help="candidates per generation")

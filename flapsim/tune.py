@@ -324,6 +324,19 @@ def main(args) -> int:
         print(f"flapsim tune: {exc}", file=sys.stderr)
         return 2
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    if args.controller == "auto":  # the controller the cases' scenarios fly (LQR on the robot)
+        from . import scenario as scenario_mod
+
+        try:
+            kinds = {scenario_mod.load(c.scenario).controller for c in cases}
+        except scenario_mod.ScenarioError as exc:
+            print(f"flapsim tune: {exc}", file=sys.stderr)
+            return 2
+        if len(kinds) != 1:
+            print(f"flapsim tune: the cases fly different controllers ({', '.join(sorted(kinds))}); give "
+                  "--controller cascaded or lqr", file=sys.stderr)
+            return 2
+        args.controller = kinds.pop()
     start = {}
     for item in (t.strip() for t in (args.start or "").split(",")):
         if item:

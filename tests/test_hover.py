@@ -233,17 +233,20 @@ def test_open_loop_hover_diverges_in_pitch(flown):
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="with the settled wake the frozen-command run tips over in one go "
-                   "(log-linear doubling ~0.08 s) instead of swinging with the linear model's unstable "
-                   "longitudinal mode (period 1.65 s, doubling 1.16 s); open in issue 12's shooting trim")
+@pytest.mark.xfail(strict=True, reason="from the frozen command the robot swings with its linear model's unstable "
+                   "longitudinal mode at seed 0 (period 0.84 s against 0.81 s, doubling 0.235 s against 0.228 s), "
+                   "but at seeds 1 and 2 it tips over in one go (log-linear doubling 0.41 and 0.36 s): the frozen "
+                   "command is off the periodic orbit; open in issue 12's shooting trim")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
-    r = flown["open_loop"]
-    g = r.summary["open_loop_growth"]
-    assert g["method"] == "extrema", g
-    lin = next(m for m in sim.linear_for("actuated", scenario_mod.load("open_loop").aero_config()).modes(
+    sc = scenario_mod.load("open_loop")
+    lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(
         ("x", "z", "vx", "vz", "pitch", "q")) if m.kind == "unstable oscillatory")
-    assert 0.5 < g["period_s"] / lin.period_s < 2.0, (g, lin)
-    assert 0.5 < g["doubling_s"] / lin.time_s < 2.0, (g, lin)
+    for seed in (0, 1, 2):  # (the sensors' noise and bias: a swing that is not one seed's luck)
+        r = flown["open_loop"] if seed == 0 else sim.run(dataclasses.replace(sc, seed=seed))
+        g = r.summary["open_loop_growth"]
+        assert g["method"] == "extrema", (seed, g)
+        assert 0.5 < g["period_s"] / lin.period_s < 2.0, (seed, g, lin)
+        assert 0.5 < g["doubling_s"] / lin.time_s < 2.0, (seed, g, lin)
 
 
 def test_same_scenario_and_seed_give_identical_trajectories():

@@ -62,3 +62,33 @@ def test_local_and_ray_backends_give_the_same_result_for_the_same_seeds():
     assert b["backend"] == "ray" and a["backend"] == "local"
     assert a["best"] == b["best"] and a["before"] == b["before"]  # bit for bit
     assert a["history"] == b["history"]
+
+
+def test_the_default_tunes_the_controller_the_cases_fly(monkeypatch, capsys, tmp_path):
+    """--controller auto (the default): the robot's scenarios fly LQR, so its weights are searched; an idealised
+    vehicle's scenario flies the cascaded controller; cases that disagree, or a case that names no scenario,
+    are refused before any rollout."""
+    from flapsim import tune as tune_mod
+    from flapsim.cli import main
+    from flapsim.paths import SCENARIOS_DIR
+
+    actuated = tmp_path / "tilt_actuated.toml"
+    actuated.write_text('variant = "actuated"\n' + (SCENARIOS_DIR / "tilt.toml").read_text())
+
+    asked = []
+
+    def fake(cases, *, kind, **kw):
+        asked.append(kind)
+        return {"kind": kind, "cases": [f"{c.scenario}:{c.seed}" for c in cases], "before": {"cost": 2.0},
+                "best": {"cost": 1.0, "gains": {}}, "seconds": 1.0, "generations": 1, "population": 1,
+                "backend": "local", "wall_s": 0.1}
+
+    monkeypatch.setattr(tune_mod, "tune", fake)
+    assert main(["tune", "--cases", "tilt:0,push:1", "--json"]) == 0
+    assert main(["tune", "--cases", f"{actuated}:0", "--json"]) == 0
+    assert asked == ["lqr", "cascaded"]
+    assert main(["tune", "--cases", f"tilt:0,{actuated}:0"]) == 2
+    assert "different controllers" in capsys.readouterr().err
+    assert main(["tune", "--cases", "nosuch:0"]) == 2
+    assert "no scenario file" in capsys.readouterr().err
+    assert asked == ["lqr", "cascaded"]
