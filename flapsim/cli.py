@@ -481,13 +481,10 @@ def _terminate(signum, frame):
 
 
 def main(argv=None) -> int:
-    import os
-
+    from ._display import default_gl
     from .kinematics import ROTATION_TIMINGS
 
-    # headless (no display): MuJoCo's offscreen renderer through EGL, unless the user chose a backend
-    if "MUJOCO_GL" not in os.environ and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        os.environ["MUJOCO_GL"] = "egl"
+    default_gl()  # headless (no display): MuJoCo's offscreen renderer through EGL, unless the user chose one
 
     p = argparse.ArgumentParser(prog="flapsim", description="The indicial-Polhamus aerodynamics in MuJoCo",
                                 epilog="examples: flapsim hover --rrd out/hover.rrd; flapsim robofly; "

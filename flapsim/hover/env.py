@@ -41,7 +41,12 @@ import math
 
 import mujoco
 import numpy as np
-from dm_control import composer, mjcf
+
+from .._display import default_gl
+
+default_gl()  # before dm_control reads MUJOCO_GL: headless, its renderer is EGL's (flapsim.hover.gym_env renders)
+
+from dm_control import composer, mjcf  # noqa: E402
 from dm_control.composer.observation import observable
 from dm_env import specs
 
