@@ -266,14 +266,38 @@ def _restart_within(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, frac, bound, 
 
 
 @_jit
-def _advance_across(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, reversal, frac, bound, gamma_prev):
-    """_advance2 over the step; at a ``reversal``, restarting at ``frac`` of it (_restart_within) and adding
-    the output the restart forgot, weighted by ``frac``, to the force's output."""
-    if not reversal:
-        return _advance2(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds)
-    kept = _restart_within(x, u_prev, xc, uc_prev, A, rate, i, u, uc, ds, frac, bound, gamma_prev)
-    y, yc = _advance2(x, u_prev, xc, uc_prev, A, rate, i, u, uc, (1.0 - frac) * ds)
-    return y + kept, yc
+def _restart_strips(cfg, geo, wag_x, wag_u, kus_x, kus_u, wagc_x, wagc_u, kusc_x, kusc_u, A_w, b_w, A_k, b_k,
+                    speed_prev, gamma_prev, wgt, wxt, wzv, count, u_P, u_N, bd, beta, x_h0, spsi, dt, frac,
+                    w_N, kept):
+    """The restart of a reversal at ``frac`` of the step, every strip (_restart_within): the step's inputs as
+    the strip loop of aero_step computes them, the normal velocity the wake induces blended across the close
+    (``w_N`` holds the one before it on entry, the blend on return), and the outputs the restarts forgot
+    written to ``kept`` (2, n): Wagner, Küssner.  A pass of its own at reversal steps only: inside the strip
+    loop, the restart's code made every step of the Python engine's kernel 30 % slower."""
+    r, b, a, sweep, le_arm, delta = geo[0], geo[1], geo[2], geo[3], geo[5], geo[6]
+    rho, exact, turn = cfg[CFG_RHO], cfg[CFG_EXACT] != 0.0, int(cfg[CFG_TURN])
+    vertical, pol_on = cfg[CFG_VERT] != 0.0, cfg[CFG_POL] != 0.0
+    shed_bound = cfg[CFG_SHED] != 0.0
+    on_w, on_k = cfg[CFG_ON_W] != 0.0, cfg[CFG_ON_K] != 0.0
+    for i in range(u_P.shape[0]):
+        cb, sb = math.cos(beta[i]), math.sin(beta[i])
+        bi, ai, uP, uN, bdi = b[i], a[i], u_P[i], u_N[i], bd[i]
+        ds = (math.hypot(uP, uN) + speed_prev[i]) * (0.5 * dt) / bi
+        base = _wake_input(uP, uN, bdi, sb, cb, bi, ai, sweep[i], rho, exact, turn, pol_on, vertical)
+        gamma = TWO_PI * bi * (uN + bi * bdi * (0.5 - ai))
+        wn = 0.0
+        if count:
+            wx, wz = _wake_velocity(wgt, wxt, wzv, count, i, r[i] * x_h0 - le_arm[i] * cb,
+                                    r[i] * -spsi + le_arm[i] * sb, delta[i] * delta[i])
+            wn = wx * sb + wz * cb
+            wn += frac * (w_N[i] - wn)  # the part of the step before the reversal sees the wake before the close
+        w_N[i] = wn
+        dF_K = (_wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, sweep[i], rho, exact, turn, pol_on, vertical) - base
+                if count else 0.0)
+        kept[0, i] = _restart_within(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds, frac,
+                                     shed_bound and on_w, gamma_prev)
+        kept[1, i] = _restart_within(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, TWO_PI * bi * wn, ds, frac,
+                                     shed_bound and on_k, gamma_prev)
 
 
 @_jit
@@ -418,6 +442,11 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
                                         r[i] * -spsi + le_arm[i] * sb_, delta[i] * delta[i])
                 w_N[i] = wx * sb_ + wz * cb_
             _finish_stroke(cfg, geo, sc, hist, wg, wxv, wzv, wgt, wxt, meta, bx, bg, bz, time - (1.0 - frac) * dt)
+            # the restarts at the reversal; what they forgot, for this step's load, in the Wagner and Küssner
+            # rows of ``out`` until the strip loop writes those rows
+            _restart_strips(cfg, geo, wag_x, wag_u, kus_x, kus_u, wagc_x, wagc_u, kusc_x, kusc_u, A_w, b_w, A_k,
+                            b_k, speed_prev, gamma_prev, wgt, wxt, wzv, int(meta[_COUNT]), u_P, u_N, bd, beta, x_h0,
+                            spsi, dt, frac, w_N, out[2:4, 0, :])
         if d != 0.0:
             sc[_DIR] = d
             sc[_DXPREV] = dx
@@ -473,6 +502,7 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
             ds = (speed + speed_prev[i]) * (0.5 * dt) / bi
             s[i] = (1.0 - frac) * ds if reversal else s[i] + ds
         speed_prev[i] = speed
+        ds = (1.0 - frac) * ds  # after the restart (a reversal: _restart_strips) or the whole step (frac = 0)
         # primary wake: Wagner (Sections 6.2, 6.6)
         F = 2.0 * PI * rh * bi * uP * u_Nr
         if pol_on:
@@ -485,24 +515,27 @@ def aero_step(cfg, geo, A_w, b_w, A_k, b_k,
         else:
             base = F
         gamma = TWO_PI * bi * u_Nr  # quasi-steady bound circulation, eqs. (19)-(20)
-        y_w, g_w = _advance_across(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds, reversal, frac,
-                                   shed_bound and on_w, gamma_prev)
+        y_w, g_w = _advance2(wag_x, wag_u, wagc_x, wagc_u, A_w, b_w, i, base, gamma, ds)
+        if reversal:
+            y_w += out[2, 0, i]  # what the restart forgot (_restart_strips)
         # secondary wakes at the LE through Küssner (A7, A8)
-        if count:  # (a reversal closes a stroke that shed: count >= 1 after it)
-            wx, wz = _wake_velocity(wgt, wxt, wzv, count, i, x_h - le_arm[i] * cb, z_h + le_arm[i] * sb,
-                                    delta[i] * delta[i])
-            wn = wx * sb + wz * cb  # eq. (121)
-            if reversal:  # the step sees the wake before the close for the part of it before the reversal
-                wn += frac * (w_N[i] - wn)
+        if count:
+            if reversal:
+                wn = w_N[i]  # blended across the close (_restart_strips)
+            else:
+                wx, wz = _wake_velocity(wgt, wxt, wzv, count, i, x_h - le_arm[i] * cb, z_h + le_arm[i] * sb,
+                                        delta[i] * delta[i])
+                wn = wx * sb + wz * cb  # eq. (121)
             dF_K = _wake_input(uP, uN + wn, bdi, sb, cb, bi, ai, sweep[i], rh, exact, turn, pol_on, vertical) - base
         else:
             wn = 0.0
             dF_K = 0.0
         w_N[i] = wn
         dg_k = TWO_PI * bi * wn
-        y_k, g_k = _advance_across(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, dg_k, ds, reversal, frac,
-                                   shed_bound and on_k, gamma_prev)
-        y_k += dF_K  # Duhamel with the full psi'_K (errata A7)
+        y_k, g_k = _advance2(kus_x, kus_u, kusc_x, kusc_u, A_k, b_k, i, dF_K, dg_k, ds)
+        y_k += dF_K
+        if reversal:
+            y_k += out[3, 0, i]  # Duhamel with the full psi'_K (errata A7)
         # shed vorticity into the stroke's buffer (Kelvin; Shedding)
         if shed_bound:
             if on_w:
