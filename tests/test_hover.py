@@ -234,7 +234,7 @@ def test_open_loop_hover_diverges_in_pitch(flown):
 
 
 @pytest.mark.xfail(strict=True, reason="from the frozen command the robot swings with its linear model's unstable "
-                   "longitudinal mode at seed 0 (period 0.84 s against 0.81 s, doubling 0.235 s against 0.228 s), "
+                   "longitudinal mode at seed 0 (period 0.84-0.91 s against 0.81 s, doubling 0.235-0.241 s against 0.228 s), "
                    "but at seeds 1 and 2 it tips over in one go (log-linear doubling 0.41 and 0.36 s): the frozen "
                    "command is off the periodic orbit; open in issue 12's shooting trim")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
