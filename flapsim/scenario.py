@@ -38,9 +38,12 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     rate_rad_s = 2.0
     yaw_rad = 0.2
     integral_m_s = 0.01           # integral of the position error (LQI)
+    integral_yaw_rad_s = 0.1      # integral of the yaw error
     input_fraction = 0.05         # of each wingbeat input's range
     error_limit_m = 0.05          # position error clipped to this per axis
+    yaw_error_limit_rad = 0.3     # yaw error clipped to this (a vehicle that cannot hold yaw turns, holding place)
     integral_limit_m_s = 0.06     # the error's integral held within this (anti-windup)
+    integral_yaw_limit_rad_s = 0.3  # the yaw error's integral held within this
     reference_hz = 0.6            # setpoint changes through a reference model (0: none)
     delay_steps = 1               # control periods of lag modelled in the design
 

@@ -102,12 +102,12 @@ def test_lqr_controller_stabilises_the_linear_model_and_rejects_bad_weights(mode
     for d in (0, 1, 3):
         c = linear.LQRHover(model, linear.LQRWeights(delay_steps=d))
         assert np.all(c.closed_loop_eigenvalues.real < 0), d
-        assert c.K.shape == (4, 15 + 4 * d)  # 12 states, 3 integrals, the d commands still on their way
+        assert c.K.shape == (4, 16 + 4 * d)  # 12 states, 4 integrals, the d commands still on their way
     # the delay-augmented design on a model whose input acts at once must reduce to the delay-free one's
     # first-step behaviour: with the queue empty, the delayed design still acts on the same state feedback sign
     c0, c1 = linear.LQRHover(model, linear.LQRWeights(delay_steps=0)), linear.LQRHover(model, linear.LQRWeights())
-    assert np.all(np.sign(c0.K[:, :15])[np.abs(c0.K[:, :15]) > 0.05 * np.abs(c0.K).max()]
-                  == np.sign(c1.K[:, :15])[np.abs(c0.K[:, :15]) > 0.05 * np.abs(c0.K).max()])
+    assert np.all(np.sign(c0.K[:, :16])[np.abs(c0.K[:, :16]) > 0.05 * np.abs(c0.K).max()]
+                  == np.sign(c1.K[:, :16])[np.abs(c0.K[:, :16]) > 0.05 * np.abs(c0.K).max()])
     with pytest.raises(ValueError, match="delay_steps"):
         linear.LQRWeights(delay_steps=-1)
     with pytest.raises(ValueError, match="LQR weight position_m"):
@@ -137,17 +137,60 @@ def test_delay_aware_lqr_stabilises_the_model_with_that_delay(model):
         c = linear.LQRHover(model, linear.LQRWeights(delay_steps=d))
         Ad, Bd = model.discrete(1.0 / c.rate_hz)
         Bd = Bd[:, :len(linear.CONTROLS)]
-        x, xi, queue = np.zeros(12), np.zeros(3), np.zeros(4 * d)
+        x, xi, queue = np.zeros(12), np.zeros(4), np.zeros(4 * d)
         x[linear.STATES.index("roll")] = 0.05
         x[linear.STATES.index("vx")] = 0.1
+        x[linear.STATES.index("yaw")] = 0.1
         pending = [np.zeros(4)] * d  # commands on their way, oldest first
         for _ in range(600):
             u = -c.K @ np.concatenate([x, xi, queue])
-            xi = xi + x[:3] / c.rate_hz
+            xi = xi + np.append(x[:3], x[linear.STATES.index("yaw")]) / c.rate_hz
             queue = np.concatenate([u, queue[:-4]])
             pending.append(u)
             x = Ad @ x + Bd @ pending.pop(0)
         assert np.max(np.abs(x)) < 1e-3, d
+
+
+def _reading(position, yaw, pitch, rate=(0.0, 0.0, 0.0)):
+    from flapsim.hover.control import Reading
+
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    R = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    return Reading(0.0, np.asarray(position, dtype=float), np.zeros(3), R, np.asarray(rate, dtype=float))
+
+
+def test_lqr_acts_in_the_frame_of_the_measured_heading(model):
+    """Yaw symmetry: a vehicle turned by a about its setpoint, with a position error e, gets the same
+    command as one at heading 0 whose setpoint yaw is -a and whose error is e turned by -a.  The heading
+    frame: two vehicles whose yaw errors are both beyond the clip, at headings 1.0 and 1.5 rad, with the same
+    error in their own heading's frame, get the same command (in the setpoint's frame their errors differ).
+    The yaw error's integral grows while it stands."""
+    from flapsim.hover.control import Setpoint
+
+    weights = linear.LQRWeights(reference_hz=0.0, delay_steps=0)
+    pitch = model.trim.body_pitch
+    e, a = np.array([0.02, -0.01, 0.005]), 0.2
+    ca, sa = math.cos(a), math.sin(a)
+    Rz_a = np.array([[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]])
+    cmds = []
+    Rz = [np.array([[math.cos(h), -math.sin(h), 0], [math.sin(h), math.cos(h), 0], [0, 0, 1]]) for h in (1.0, 1.5)]
+    for yaw, sp_yaw, err in ((a, 0.0, e), (0.0, -a, Rz_a.T @ e), (1.0, 0.0, Rz[0] @ e), (1.5, 0.0, Rz[1] @ e)):
+        c = linear.LQRHover(model, weights)
+        sp = Setpoint((0.0, 0.0, 0.3), sp_yaw)
+        c.reset(model.trim, sp)
+        cmds.append(np.array(c.update(_reading(np.array([0.0, 0.0, 0.3]) + err, yaw, pitch), sp).as_tuple()))
+    np.testing.assert_allclose(cmds[1], cmds[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(cmds[3], cmds[2], rtol=1e-9, atol=1e-12)
+    assert not np.allclose(cmds[2], cmds[0])  # (the yaw error is not the same: a different command)
+    split = []
+    for yaw in (weights.yaw_error_limit_rad + 0.1, weights.yaw_error_limit_rad + 0.5):
+        c = linear.LQRHover(model, weights)
+        sp = Setpoint((0.0, 0.0, 0.3), 0.0)
+        c.reset(model.trim, sp)
+        r = _reading([0.0, 0.0, 0.3], yaw, pitch)
+        split.append([c.update(r, sp).split_cycle for _ in range(3)])
+    np.testing.assert_allclose(split[0], split[1], rtol=1e-9)
+    assert abs(split[0][2] - split[0][1]) > 0 and abs(split[0][2]) > abs(split[0][0])  # the integral acts
 
 
 def test_frequency_column_follows_lift_proportional_to_frequency_squared(model):

@@ -225,6 +225,11 @@ def _attitude(R_trim: np.ndarray, R: np.ndarray) -> np.ndarray:
     return v
 
 
+def _heading(R: np.ndarray) -> float:
+    """Yaw of the rotation R (z-y-x Euler angles: the heading of its x axis seen from above), rad."""
+    return math.atan2(R[1, 0], R[0, 0])
+
+
 def _state(vehicle: Hummingbird, R_trim: np.ndarray) -> np.ndarray:
     m, d = vehicle.model, vehicle.data
     mujoco.mj_forward(m, d)
@@ -356,6 +361,13 @@ class LQRWeights:
     integral_m_s : float
         Acceptable integral of the position error, m s (integral action: removes a steady offset that a
         trim error or a steady wind would leave).
+    integral_yaw_rad_s : float
+        Acceptable integral of the yaw error, rad s (integral action on yaw: the split cycle then trims a
+        steady yaw moment, such as a randomised robot's asymmetry leaves, instead of a standing yaw error).
+    yaw_error_limit_rad : float
+        The yaw error the controller acts on (and integrates) is clipped to +- this, rad: a vehicle whose
+        yaw moment is beyond the split cycle's reach turns, but its position loop, which works in the frame
+        of its measured heading, still holds it in place.
     input_fraction : float
         Acceptable input deviation as a fraction of each input's range (LIMITS).
     error_limit_m : float
@@ -363,6 +375,8 @@ class LQRWeights:
         change becomes a steady approach instead of saturating the wingbeat inputs).
     integral_limit_m_s : float
         The integral of the position error is held within +- this per axis, m s (anti-windup).
+    integral_yaw_limit_rad_s : float
+        The integral of the yaw error is held within +- this, rad s (anti-windup).
     reference_hz : float
         Setpoint changes pass through a critically damped second-order reference model of this natural
         frequency (as in the cascaded controller); the controller regulates the deviation from its position
@@ -380,9 +394,12 @@ class LQRWeights:
     rate_rad_s: float = 2.0
     yaw_rad: float = 0.2
     integral_m_s: float = 0.01
+    integral_yaw_rad_s: float = 0.1
     input_fraction: float = 0.05
     error_limit_m: float = 0.05
+    yaw_error_limit_rad: float = 0.3
     integral_limit_m_s: float = 0.06
+    integral_yaw_limit_rad_s: float = 0.3
     reference_hz: float = 0.6
     delay_steps: int = 1
 
@@ -404,7 +421,8 @@ class LQRWeights:
 
         limits = LIMITS if limits is None else limits
         dev = np.array([self.position_m] * 3 + [self.velocity_m_s] * 3 + [self.angle_rad] * 2 + [self.yaw_rad]
-                       + [self.rate_rad_s] * 3 + [self.integral_m_s] * 3)  # the last three: LQI integrals
+                       + [self.rate_rad_s] * 3 + [self.integral_m_s] * 3  # LQI integrals: position,
+                       + [self.integral_yaw_rad_s])  # and yaw
         span = np.array([limits[n][1] - limits[n][0] for n in CONTROLS])
         return np.diag(1.0 / dev ** 2), np.diag(1.0 / (self.input_fraction * span) ** 2)
 
@@ -413,8 +431,13 @@ class LQRHover:
     """A hover controller ``u = -K x`` from an LQR design on a :class:`LinearModel` (the controller interface).
 
     The state comes from the sensors' reading: position and its finite-difference velocity, attitude relative to
-    the trim attitude at the setpoint's yaw, body rates from the gyro; three more states integrate the position
-    error (LQI).  The IMU's position stands in for the centre of mass (0.4 mm apart on the hummingbird).
+    the trim attitude, body rates from the gyro; four more states integrate the position and yaw errors (LQI).
+    The IMU's position stands in for the centre of mass (0.4 mm apart on the hummingbird).
+
+    The position, velocity and attitude errors are taken in the frame of the vehicle's measured heading (the
+    trim attitude turned to the body's yaw), and the yaw error (to the setpoint's yaw) enters on its own,
+    clipped at ``yaw_error_limit_rad``: a yaw error then does not leak into the roll and pitch loops through
+    a frame that no longer matches the body's, as it does when the errors are taken at the setpoint's yaw.
     """
 
     def __init__(self, model: LinearModel, weights: LQRWeights | None = None):
@@ -427,40 +450,45 @@ class LQRHover:
         Bd = Bd[:, :len(CONTROLS)]
         n, m = Bd.shape
         d = self.weights.delay_steps
-        # augmented state: [x (12), integral of the position error (3), the last d commands (d m)]
-        #   x_{k+1} = Ad x_k + Bd u_{k-d},  xi_{k+1} = xi_k + dt p_k,  the command queue shifts by one
-        N = n + 3 + d * m
+        # augmented state: [x (12), integrals of the position and yaw errors (4), the last d commands (d m)]
+        #   x_{k+1} = Ad x_k + Bd u_{k-d},  xi_{k+1} = xi_k + dt (p_k, yaw_k),  the command queue shifts by one
+        ni = 4
+        N = n + ni + d * m
         Aa = np.zeros((N, N))
-        Aa[:n, :n], Aa[n:n + 3, :3], Aa[n:n + 3, n:n + 3] = Ad, dt * np.eye(3), np.eye(3)
+        Aa[:n, :n], Aa[n:n + ni, n:n + ni] = Ad, np.eye(ni)
+        Aa[n:n + 3, :3] = dt * np.eye(3)
+        Aa[n + 3, STATES.index("yaw")] = dt
         Ba = np.zeros((N, m))
         if d == 0:
             Ba[:n] = Bd
         else:
-            q0 = n + 3  # queue: slot j holds u_{k-1-j}; the oldest, u_{k-d}, acts now
+            q0 = n + ni  # queue: slot j holds u_{k-1-j}; the oldest, u_{k-d}, acts now
             Aa[:n, q0 + (d - 1) * m: q0 + d * m] = Bd
             Ba[q0:q0 + m] = np.eye(m)
             for j in range(1, d):
                 Aa[q0 + j * m: q0 + (j + 1) * m, q0 + (j - 1) * m: q0 + j * m] = np.eye(m)
         Qa = np.zeros((N, N))
-        Qa[:n + 3, :n + 3] = Q
+        Qa[:n + ni, :n + ni] = Q
         self.K, self.P = lqr(Aa, Ba, Qa, R)
         self.closed_loop_eigenvalues = np.log(np.linalg.eigvals(Aa - Ba @ self.K).astype(complex)) * self.rate_hz
-        self._xi = np.zeros(3)
+        self._xi = np.zeros(ni)
         self._queue = np.zeros(d * m)
         self._ref = None
 
     def reset(self, trim: Trim, setpoint) -> None:
         self.trim = trim
         self.last = {}
-        self._xi = np.zeros(3)
+        self._xi = np.zeros_like(self._xi)
         self._queue = np.zeros_like(self._queue)
         self._ref = None  # reference model: position, velocity (m, m/s)
 
     def update(self, reading, setpoint):
-        cy, sy = math.cos(setpoint.yaw), math.sin(setpoint.yaw)
-        Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
         cp, sp = math.cos(self.trim.body_pitch), math.sin(self.trim.body_pitch)
-        R_ref = Rz @ np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+        heading = _heading(reading.rotation @ Ry.T)  # the body's yaw with the trim pitch taken out, rad
+        cy, sy = math.cos(heading), math.sin(heading)
+        Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        R_ref = Rz @ Ry
         lim = self.weights.error_limit_m
         target = np.asarray(setpoint.position, dtype=float)
         p_ref, v_ref = target, np.zeros(3)
@@ -476,11 +504,20 @@ class LQRHover:
         raw = Rz.T @ (reading.position - p_ref)
         e_p = np.clip(raw, -lim, lim)
         e_v = Rz.T @ (reading.velocity - v_ref)
-        x = np.concatenate([e_p, e_v, _attitude(R_ref, reading.rotation), reading.gyro, self._xi, self._queue])
+        att = _attitude(R_ref, reading.rotation)  # roll and pitch about the trim; its yaw is second order
+        yl = self.weights.yaw_error_limit_rad
+        att[2] += min(max(math.remainder(heading - setpoint.yaw, 2 * math.pi), -yl), yl)
+        # the integrals are kept in the setpoint's frame (a turning vehicle keeps what they have learnt) and
+        # turned into the heading's frame for the gain
+        cs, ss = math.cos(heading - setpoint.yaw), math.sin(heading - setpoint.yaw)
+        xi = self._xi.copy()
+        xi[:2] = [cs * xi[0] + ss * xi[1], -ss * xi[0] + cs * xi[1]]
+        x = np.concatenate([e_p, e_v, att, reading.gyro, xi, self._queue])
         u = -self.K @ x
-        # anti-windup: the integral is held within +- integral_limit_m_s
-        xm = self.weights.integral_limit_m_s
-        self._xi = np.clip(self._xi + e_p / self.rate_hz, -xm, xm)
+        # anti-windup: the integrals are held within +- integral_limit_m_s and +- integral_yaw_limit_rad_s
+        xm, ym = self.weights.integral_limit_m_s, self.weights.integral_yaw_limit_rad_s
+        e_sp = np.array([cs * e_p[0] - ss * e_p[1], ss * e_p[0] + cs * e_p[1], e_p[2]])  # in the setpoint's frame
+        self._xi = np.clip(self._xi + np.append(e_sp, att[2]) / self.rate_hz, [-xm] * 3 + [-ym], [xm] * 3 + [ym])
         cmd = self.trim.command.changed(**dict(zip(CONTROLS, u, strict=True)))
         if self._queue.size:  # the command as applied (saturated), newest first
             m = len(CONTROLS)
