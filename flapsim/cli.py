@@ -393,7 +393,8 @@ def cmd_hover(args) -> int:
               f"(fly longer than the scenario's settle_after_s for the position and tilt figures)")
     else:
         print(f"after {s['settle_after_s']:g} s: position error RMS {100 * s['position_rms_m']:.2f} cm, max "
-              f"{100 * s['position_max_m']:.2f} cm; max tilt {s['max_tilt_deg']:.2f} deg")
+              f"{100 * s['position_max_m']:.2f} cm; max tilt {s['max_tilt_deg']:.2f} deg (hover attitude "
+              f"{s['mean_tilt_deg']:.2f} deg from the vertical, rocking up to {s['max_rocking_deg']:.2f} deg about it)")
     print(f"settled (within {100 * s['settle_band_m']:g} cm for good) at {s['settle_s']:.2f} s; mean aerodynamic power "
           f"{s['mean_aero_power_W']:.3f} W; closest joint limit {s['min_joint_limit_margin_rad']:+.3f} rad")
     if "open_loop_growth" in s:

@@ -156,6 +156,20 @@ def test_default_hover_six_seconds():
     assert s["max_tilt_deg"] < 5.0
 
 
+def test_attitude_spread_against_a_cone_of_known_angles():
+    """Body z axes on a cone of half-angle b about a direction tilted a from the vertical (evenly spaced
+    round it): the mean direction is the cone's axis, so the mean tilt is a and the largest rocking b."""
+    a, b = math.radians(8.0), math.radians(3.0)
+    axis = np.array([math.sin(a), 0.0, math.cos(a)])
+    e1, e2 = np.array([math.cos(a), 0.0, -math.sin(a)]), np.array([0.0, 1.0, 0.0])
+    phi = np.linspace(0.0, 2 * math.pi, 36, endpoint=False)
+    up = (math.cos(b) * axis + math.sin(b) * (np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2))
+    got = sim._attitude_spread(up)
+    assert got["mean_tilt_deg"] == pytest.approx(8.0, abs=1e-9)
+    assert got["max_rocking_deg"] == pytest.approx(3.0, abs=1e-9)
+    assert sim._attitude_spread(np.zeros((0, 3))) == {"mean_tilt_deg": None, "max_rocking_deg": None}
+
+
 def test_the_controller_runs_at_fixed_wingbeat_phases():
     """The controller's updates are locked to the wingbeat (twice a beat at 68 Hz and 34 Hz), so their phase
     against the stroke reversals, where commands latch, cannot drift however long the run."""

@@ -205,7 +205,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     update_phases = []
     beat_lift, beat_now, beat_sum, beat_steps = [], None, 0.0, 0  # aerodynamic vertical force per wingbeat
     ev_i = 0
-    rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy = [], [], [], [], [], []
+    rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy, rows_up = [], [], [], [], [], [], []
     power = 0.0
     worst_margin = math.inf
     cmd = start_cmd
@@ -253,6 +253,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 rows_p.append(com)
                 rows_sp.append(np.asarray(sp.position, dtype=float))
                 rows_tilt.append(hb.tilt_deg())
+                rows_up.append(d.xmat[hb.torso].reshape(3, 3)[:, 2].copy())
                 rows_cmd.append(cmd.as_tuple())
                 R = d.xmat[hb.torso].reshape(3, 3)
                 rows_rpy.append(np.degrees([math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1, min(1, R[2, 0]))),
@@ -342,6 +343,10 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "position_rms_m": float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else None,
         "position_max_m": float(np.max(err[after])) if np.any(after) else None,
         "max_tilt_deg": float(np.max(np.array(rows_tilt)[after])) if np.any(after) else None,
+        # the body's own hover attitude over the window (its mean tilt from the vertical: a randomised robot's
+        # mass and stops set it; no choice of the four inputs changes it, see the README), and the largest
+        # tilt about that mean direction: how far the body rocks
+        **_attitude_spread(np.array(rows_up)[after] if np.any(after) else np.zeros((0, 3))),
         "settle_s": settle,
         "settle_band_m": band,
         "settle_after_s": sc.settle_after_s,
@@ -379,6 +384,17 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         writer.close()
         summary["video"] = {"path": str(writer.path), "frames": writer.frames, "slowdown": video.get("slowdown", 10.0)}
     return res
+
+
+def _attitude_spread(up: np.ndarray) -> dict:
+    """``mean_tilt_deg``: the angle from the vertical of the mean direction of the body's z axis ``up`` (n, 3);
+    ``max_rocking_deg``: the largest angle between ``up`` and that mean direction.  None without rows."""
+    if not len(up):
+        return {"mean_tilt_deg": None, "max_rocking_deg": None}
+    mean = up.mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    return {"mean_tilt_deg": float(np.degrees(np.arccos(np.clip(mean[2], -1.0, 1.0)))),
+            "max_rocking_deg": float(np.degrees(np.max(np.arccos(np.clip(up @ mean, -1.0, 1.0)))))}
 
 
 def _growth(t, rpy_deg, P, beat_hz: float = 34.0) -> dict:
