@@ -247,11 +247,10 @@ def test_open_loop_hover_diverges_in_pitch(flown):
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="from the frozen command the robot does not swing with its linear model's "
-                   "unstable longitudinal mode (period 0.81 s): at seeds 0 and 1 it turns away in yaw (log-linear "
-                   "doubling 0.45 and 1.29 s: the split cycle frozen with the yaw integral's value at 1 s), at seed 2 "
-                   "it tips over in pitch in one go (0.37 s): the frozen command is off the periodic orbit; open in "
-                   "issue 12's shooting trim")
+@pytest.mark.xfail(strict=True, reason="from the frozen command the robot swings with its linear model's unstable "
+                   "longitudinal mode at seed 0 (period 0.85 s against 0.81 s, doubling 0.214 s against 0.228 s), "
+                   "but at seeds 1 and 2 it tips over in pitch in one go (log-linear doubling 0.30 and 0.31 s): the "
+                   "frozen command is not on an exact periodic orbit; open in issue 12's shooting trim")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(

@@ -60,9 +60,9 @@ def test_hover_rrd_every_overrides_the_scenarios(tmp_path):
             if ch.entity_path == "/plots/left/lift":
                 rows += ch.to_record_batch().num_rows
         counts[every] = rows
-    # the held settling beats and the 0.1 s flight (2765 steps): every 5th and every 50th, plus the stroke
-    # reversals (about 34) that are always logged; the scenario's own every 10 would give about 310
-    assert 545 <= counts[5] <= 600 and 70 <= counts[50] <= 110
+    # the 0.1 s flight (1000 steps; the robot starts on its orbit, no held beats): every 5th and every 50th,
+    # plus the stroke reversals (about 7) that are always logged; the scenario's own every 10 would give about 107
+    assert 200 <= counts[5] <= 215 and 20 <= counts[50] <= 35, counts
 
 
 def test_robofly_writes_its_one_cycle_figure(tmp_path):

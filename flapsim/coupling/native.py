@@ -556,6 +556,12 @@ class NativeAerodynamics:
         """The native state of ``data`` (a writable view of its plugin_state)."""
         return data.plugin_state[self._psadr:self._psadr + self.nstate]
 
+    def wing_slice(self) -> slice:
+        """Where the wings' state buffer lies in :meth:`state`: the same values, in the same order, as the
+        Python engine's arena (``Aerodynamics.restore`` takes them)."""
+        start = NS + int(self._const[C["nstab"]])
+        return slice(start, start + int(self._const[C["nwstate"]]))
+
     def command(self, data: mujoco.MjData, cmd, *, t0: float | None = None) -> None:
         """Drive ``data``'s motors with the voltage waveform of ``cmd`` (a VoltageCommand) from its next step;
         ``t0``: the waveform's time origin, s (default: keep the current one)."""

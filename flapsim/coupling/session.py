@@ -324,6 +324,11 @@ class Aerodynamics:
             self._init_stabiliser()
 
     # -- set-up --------------------------------------------------------------
+    def set_wind(self, wind) -> None:
+        """Replace the wind (as the constructor's ``wind``) from the next step on."""
+        self._wind = wind
+        self._steady_wind = None
+
     def _wind_at(self, t: float) -> np.ndarray:
         w = self._wind
         if not callable(w):
@@ -414,6 +419,21 @@ class Aerodynamics:
             if w.name == name:
                 return w.out
         raise KeyError(f"no wing named {name!r}; wings: {', '.join(self.wing_names)}")
+
+    def restore(self, state: np.ndarray, *, t_prev: float) -> None:
+        """Take the wings' whole state (wake, indicial states, previous-step values) from ``state``, the
+        native engine's buffer of the same wings (``NativeAerodynamics.state(d)[wing_slice()]``), whose last
+        step was at ``t_prev`` (s): the next step at ``t_prev`` + h continues that simulation.  Set the
+        MjData's own state (``mj_setState``, the warm start included) to the same moment."""
+        if self._arena is None:
+            raise ValueError("restore needs the compiled backend (the native engine's layout)")
+        state = np.asarray(state, dtype=float)
+        if state.shape != self._arena.state.shape:
+            raise ValueError(f"restore: {state.size} values for a wing state of {self._arena.state.size}")
+        self._arena.state[:] = state
+        self._t_commit = float(t_prev)
+        self._pending_stages = 0
+        self._data_addr = None  # (the MjData set to that moment binds at its next step)
 
     def reset(self) -> None:
         """Forget every wake state; the next step starts impulsively."""

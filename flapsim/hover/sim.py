@@ -16,10 +16,13 @@ from .control import CascadedHover, HoverGains, OpenLoop, Sensors, Setpoint
 from .drive import SUPPLY_V, VoltageCommand
 from .vehicle import Hummingbird
 
-__all__ = ["HoverResult", "run", "trim_for"]
+__all__ = ["HoverResult", "run", "trim_for", "orbit_for"]
 
 _TRIMS: dict = {}
 _LINEAR: dict = {}
+_ORBITS: dict = {}
+#: Seconds the free robot flies at its setpoint before its state is kept as the orbit to start from.
+ORBIT_SETTLE_S = 3.0
 
 
 def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
@@ -62,6 +65,36 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1):
             progress(f"linearise: from the cache ({trim_cache.cache_dir()})")
         _LINEAR[key] = lm
     return _LINEAR[key]
+
+
+def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
+    """The state on the free robot's hover motion that its runs start from (:mod:`flapsim.hover.orbit`), of
+    the robot drawn from seed ``randomize`` if given; found once per process and kept in the trim cache."""
+    from . import orbit, trim_cache
+    from .linear import LQRHover, LQRWeights
+
+    key = (variant, config, randomize)
+    if key not in _ORBITS:
+        vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
+        tr = trim_for(variant, config, progress, randomize=randomize)
+        lm = linear_for(variant, config, progress)
+        weights = LQRWeights()
+        k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": ORBIT_SETTLE_S, "trim": tr.as_dict(),
+                                                   "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()})
+        orb = trim_cache.load_orbit(k, vehicle.command_type)
+        if orb is None:
+            orb = orbit.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
+            trim_cache.store_orbit(k, orb)
+        elif progress:
+            progress(f"orbit: from the cache ({trim_cache.cache_dir()})")
+        _ORBITS[key] = orb
+    return _ORBITS[key]
+
+
+def on_orbit(trim, orb):
+    """``trim`` with the orbit's command and body pitch: the reference a controller flying from ``orb`` regulates
+    about (its control derivatives stay the trim's)."""
+    return dataclasses.replace(trim, command=orb.command, body_pitch=orb.body_pitch)
 
 
 def make_controller(scenario, mass: float, progress=None):
@@ -134,10 +167,18 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     say = (lambda msg: print(msg, file=sys.stderr, flush=True)) if progress else None
     drawn = sc.seed if sc.randomize_vehicle else None
     tr = trim_for(sc.variant, cfg, progress=say, randomize=drawn)
+    # the robot starts on its free hover motion (flapsim.hover.orbit); the idealised variants from the held body
+    orb = orbit_for(sc.variant, cfg, progress=say, randomize=drawn) if sc.variant == "robot" else None
     wind = sc.wind_function()
     # a recording logs every wing's loads and wake per step from the Python step's arrays: it flies on the
     # Python engine (the same trajectory, bit for bit: tests/test_native.py); otherwise the native one
     hb = Hummingbird(sc.variant, config=cfg, wind=wind, randomize=drawn, engine="python" if rrd is not None else "auto")
+    if wind is not None and not isinstance(wind, np.ndarray):  # a gust: its start is scenario time (from t0)
+        h = hb.model.opt.timestep
+        start_t = orb.time if orb is not None else \
+            int(round(sc.hold_beats / tr.command.frequency / h)) * h  # (the held start: hold_beats, then release)
+        hb.set_wind(dataclasses.replace(wind, start=wind.start + start_t))
+    ref = on_orbit(tr, orb) if orb is not None else tr  # what the controller regulates about
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
         controller = make_controller(sc, hb.mass, progress=say)
@@ -146,11 +187,12 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     else:
         sensors = Sensors.ideal(position_noise=sc.position_noise_m, attitude_noise=sc.attitude_noise_rad,
                                 gyro_noise=sc.gyro_noise_rad_s, delay=sc.delay_s, seed=sc.seed)
-    start_cmd = tr.command
+    start_cmd = ref.command
     rpy = [math.radians(v) for v in sc.start_rpy_deg]
-    rpy[1] += tr.body_pitch  # start_rpy_deg is relative to the trim attitude
-    hb.reset(start_cmd, position=sc.start_position, rpy=tuple(rpy), velocity=sc.start_velocity)
-    controller.reset(tr, sp)
+    if orb is None:
+        rpy[1] += tr.body_pitch  # start_rpy_deg is relative to the trim attitude
+        hb.reset(start_cmd, position=sc.start_position, rpy=tuple(rpy), velocity=sc.start_velocity)
+    controller.reset(ref, sp)
     recorder = None
     if rrd is not None:
         from ..viz.recorder import RerunRecorder
@@ -177,23 +219,32 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         from ..viz.video import VideoWriter
 
         writer = VideoWriter(video["path"], m, **{k: v for k, v in video.items() if k != "path"})
-    # as in the trim: the wings flap for whole wingbeats with the body held, so that the servos, the
-    # passive hinges and the wake are on their periodic motion when the body is released
-    hold_v = d.qvel[:6].copy()  # the scenario's start velocity, held while the wings settle
-    hb.hold(sc.hold_beats, tr.command.frequency, velocity=hold_v)
     events = sorted(sc.events, key=lambda e: e["t"])
-    # pushes due at the release are part of it (release ends with the mj_forward that fixes the first step's
+    # pushes due at the start are part of it (the start ends with the mj_forward that fixes the first step's
     # loads: a push after it would change the state those loads were computed from)
     at_start = [e for e in events if e["kind"] == "push" and e["t"] <= 1e-12]
     events = [e for e in events if not any(e is a for a in at_start)]
-    kick = hold_v[:3] + sum((np.asarray(e["velocity"], dtype=float) for e in at_start), np.zeros(3))
+    kicks = sum((np.asarray(e["velocity"], dtype=float) for e in at_start), np.zeros(3))
     native = hb.native
-    if native is not None:  # the plugin's running sums (the wings' vertical impulse and work), before the
-        from ..coupling.native import S as _S  # release's mj_forward adds the first step's
+    if native is not None:  # the plugin's running sums (the wings' vertical impulse and work): the values before
+        from ..coupling.native import S as _S  # the start's mj_forward adds the first step's
 
         nst, lift_i, work_i = native.state(d), _S["lift_impulse"], _S["work"]
-        lift_prev, work_prev = nst[lift_i], nst[work_i]
-    hb.release(velocity=kick, angular_velocity=hold_v[3:])
+    if orb is not None:
+        from . import orbit as orbit_mod
+
+        orbit_mod.start(hb, orb, position=sc.start_position, rpy=tuple(rpy),
+                        velocity=np.asarray(sc.start_velocity, dtype=float) + kicks)
+        if native is not None:
+            lift_prev, work_prev = orb.plugin[lift_i], orb.plugin[work_i]
+    else:
+        # as in the trim: the wings flap for whole wingbeats with the body held, so that the servos, the
+        # passive hinges and the wake are on their periodic motion when the body is released
+        hold_v = d.qvel[:6].copy()  # the scenario's start velocity, held while the wings settle
+        hb.hold(sc.hold_beats, tr.command.frequency, velocity=hold_v)
+        if native is not None:
+            lift_prev, work_prev = nst[lift_i], nst[work_i]
+        hb.release(velocity=hold_v[:3] + kicks, angular_velocity=hold_v[3:])
     t0 = float(d.time)
     n = int(round(sim_s / h))
     # The controller runs a whole number of times a wingbeat, at fixed wingbeat phases midway between the
@@ -353,6 +404,11 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "mean_aero_power_W": power / max(float(d.time) - t0, 1e-12),
         "min_joint_limit_margin_rad": worst_margin,
         "trim": tr.as_dict(),
+        # where the run started: on the free robot's hover motion (its command and mean body pitch, which the
+        # controller regulates about), or released from the held body at the trim (the idealised variants)
+        "start": ({"from": "orbit", "settled_s": orb.seconds, "body_pitch_deg": math.degrees(orb.body_pitch),
+                   **{k: float(v) for k, v in dataclasses.asdict(orb.command).items()}}
+                  if orb is not None else {"from": "held-body release", "hold_beats": sc.hold_beats}),
         "open_loop": bool(sc.open_loop),
         "controller": type(controller).__name__,
         "sensors": sc.sensor_kind,

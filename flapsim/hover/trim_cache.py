@@ -23,7 +23,7 @@ import numpy as np
 from .. import __version__
 from .trim import Trim
 
-__all__ = ["cache_dir", "key", "load", "store", "load_linear", "store_linear"]
+__all__ = ["cache_dir", "key", "load", "store", "load_linear", "store_linear", "load_orbit", "store_orbit"]
 
 
 def cache_dir() -> Path | None:
@@ -132,3 +132,46 @@ def store_linear(k: str, lm) -> Path | None:
     return _write("linear", k, {"A": lm.A.tolist(), "B": lm.B.tolist(), "Phi": lm.Phi.tolist(),
                                 "Gamma": lm.Gamma.tolist(), "period": lm.period, "inputs": list(lm.inputs),
                                 "input_units": list(lm.input_units)})
+
+
+def load_orbit(k: str, command_type):
+    """The cached :class:`flapsim.hover.orbit.Orbit` of key ``k`` (its command a ``command_type``), or None.
+    (A NumPy ``.npz`` of plain arrays, read with ``allow_pickle=False``: data, never code.)"""
+    from .orbit import PARTS, Orbit
+
+    d = cache_dir()
+    if d is None:
+        return None
+    try:
+        with np.load(d / f"orbit-{k[:32]}.npz", allow_pickle=False) as z:
+            if str(z["key"]) != k or str(z["command_type"]) != command_type.__name__:
+                return None
+            names = [str(n) for n in z["command_names"]]
+            cmd = command_type(**dict(zip(names, (float(v) for v in z["command"]))))
+            w = z["wings"]
+            return Orbit(parts={n: z["part_" + n].copy() for n in PARTS}, plugin=z["plugin"].copy(),
+                         wings=slice(int(w[0]), int(w[1])), command=cmd, t0=float(z["t0"]),
+                         body_pitch=float(z["body_pitch"]), seconds=float(z["seconds"]))
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def store_orbit(k: str, orbit) -> Path | None:
+    """Write ``orbit`` under key ``k`` (atomically); None when caching is off or the folder is not writable."""
+    d = cache_dir()
+    if d is None:
+        return None
+    cmd = dataclasses.asdict(orbit.command)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        f = d / f"orbit-{k[:32]}.npz"
+        tmp = f.with_name(f".{f.stem}.{os.getpid()}.tmp.npz")
+        np.savez(tmp, key=np.array(k), command_type=np.array(type(orbit.command).__name__),
+                 command_names=np.array(list(cmd)), command=np.array(list(cmd.values()), dtype=float),
+                 plugin=orbit.plugin, wings=np.array([orbit.wings.start, orbit.wings.stop]), t0=orbit.t0,
+                 body_pitch=orbit.body_pitch, seconds=orbit.seconds,
+                 **{"part_" + n: a for n, a in orbit.parts.items()})
+        os.replace(tmp, f)
+        return f
+    except OSError:
+        return None

@@ -299,6 +299,13 @@ class Hummingbird:
         elif w is not None:
             self.native.wind(self.data, np.asarray(w, dtype=float))
 
+    def set_wind(self, wind) -> None:
+        """Replace the wind (as the constructor's ``wind``, of the same kind); it takes effect at the next
+        :meth:`reset` or orbit start on the native engine, at the next step on the Python one."""
+        self._wind = wind
+        if self.native is None and self.aero is not None:
+            self.aero.set_wind(wind)
+
     # -- state -------------------------------------------------------------------
     def reset(self, command: WingbeatCommand | VoltageCommand, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0),
               velocity=(0.0, 0.0, 0.0)) -> None:

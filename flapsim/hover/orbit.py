@@ -1,0 +1,191 @@
+"""A state on the free robot's hover motion, to start a flight from (issue 12: "start on its orbit").
+
+The trim (:mod:`flapsim.hover.trim`) flaps the wings with the body held, then releases it.  Released so, the
+robot is far from the motion it hovers on: its body had no recoil while held, so within four wingbeats of
+the release it tips by 22 deg with the trim's command (``python -m pytest tests/test_orbit.py -k drifts -s``).  Its free
+hover attitude also differs from the held-body trim's (body pitch -6.2 deg held; the free robot hovers within
+0.2 deg of upright).
+
+:func:`find` flies the free robot in closed loop, with noise-free sensors and the LQR, at its setpoint for
+``seconds`` (default 3 s: the start's transient is gone, the wake holds only strokes flown free), and keeps the
+whole simulation state at the next stroke reversal: body, drive, wing pitch and wake (the native engine's
+plugin state), with the command in force.  :func:`start` puts a vehicle on it, moved to a position and turned
+to an attitude.  From there the robot flies on as the free robot does: with the command frozen, it tips by 2.1
+deg and its velocity changes by 14 mm/s in four wingbeats, where after the held-body release it tips by 22 deg
+and its velocity changes by 122 mm/s.
+
+It is a state on the closed-loop motion, not an exact periodic orbit: a shooting trim (Newton's method on the
+body's state and the command, over one and two wingbeats) found none to shoot for with the default
+self-induced descent, whose wingbeat-to-wingbeat pattern is irregular at about 1 mm/s and 1 mrad (see the
+README).  The robot variant only (its voltage drive has no memory beyond the command; the servo variants'
+wingbeat pattern latches and blends its commands).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = ["Orbit", "find", "start", "PARTS"]
+
+#: The parts of the MjData an orbit keeps (besides the native plugin state): everything integration reads.
+PARTS = {"time": mujoco.mjtState.mjSTATE_TIME, "qpos": mujoco.mjtState.mjSTATE_QPOS,
+         "qvel": mujoco.mjtState.mjSTATE_QVEL, "act": mujoco.mjtState.mjSTATE_ACT,
+         "warmstart": mujoco.mjtState.mjSTATE_WARMSTART, "history": mujoco.mjtState.mjSTATE_HISTORY}
+
+
+@dataclasses.dataclass(frozen=True)
+class Orbit:
+    """A simulation state on the free robot's hover motion, at a stroke reversal.
+
+    Attributes
+    ----------
+    parts : dict
+        ``name -> array`` of the MjData parts in :data:`PARTS` (``mj_getState`` of each), SI units.
+    plugin : ndarray
+        The native engine's plugin state (wake, indicial states, previous-step values, drive slots).
+    wings : slice
+        Where the wings' state buffer lies in ``plugin`` (the Python engine's arena holds the same values).
+    command : VoltageCommand
+        The command in force.
+    t0 : float
+        The voltage waveform's time origin, s.
+    body_pitch : float
+        The body's mean pitch over the last second of the settling flight, rad.
+    seconds : float
+        How long the settling flight flew, s.
+    """
+
+    parts: dict
+    plugin: np.ndarray
+    wings: slice
+    command: object
+    t0: float
+    body_pitch: float
+    seconds: float
+
+    @property
+    def time(self) -> float:
+        return float(self.parts["time"][0])
+
+    @property
+    def t_prev(self) -> float:
+        """The time of the last step the wake saw, s."""
+        from ..coupling.native import S
+
+        return float(self.plugin[S["t_prev"]])
+
+
+def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
+    """Fly ``vehicle`` (the robot, native engine) free at ``position`` under ``controller`` with noise-free
+    sensors for ``seconds`` from the held-body release at ``trim``, and keep its state at the next reversal."""
+    from .control import Sensors, Setpoint
+    from .drive import VoltageCommand
+
+    if vehicle.native is None or vehicle.command_type is not VoltageCommand:
+        raise ValueError("orbit.find needs the robot on the native engine")
+    if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"seconds must be a positive number of seconds, got {seconds!r}")
+    m, d = vehicle.model, vehicle.data
+    h = m.opt.timestep
+    f = trim.command.frequency
+    sp = Setpoint(tuple(float(v) for v in position), 0.0)
+    vehicle.reset(trim.command, position=sp.position, rpy=(0.0, trim.body_pitch, 0.0))
+    controller.reset(trim, sp)
+    vehicle.hold(6, f)
+    vehicle.release()
+    sensors = Sensors.ideal()
+    per_beat = max(1, int(round(controller.rate_hz / f)))
+    n = int(round(seconds / h))
+    next_tick = (math.floor(vehicle.pattern.phase * per_beat - 0.5) + 1.5) / per_beat
+    cmd = trim.command
+    pitches = []
+    if progress:
+        progress(f"orbit: flying the free robot for {seconds:g} s at its setpoint (noise-free sensors, "
+                 f"{type(controller).__name__})")
+    for i in range(n):
+        sensors.sample(vehicle.measure())
+        if i == 0 or vehicle.pattern.phase >= next_tick:
+            if i:
+                next_tick += 1.0 / per_beat
+            reading = sensors.read(d.time)
+            if reading is not None:
+                cmd = controller.update(reading, sp)
+                vehicle.pattern.command(cmd)
+            if i * h >= seconds - 1.0:  # (the last second's attitudes: the mean body pitch)
+                R = d.xmat[vehicle.torso].reshape(3, 3)
+                pitches.append(-math.asin(max(-1.0, min(1.0, R[2, 0]))))
+        vehicle.step()
+        if i % 68 == 0:
+            vehicle.after_step()
+            if not np.all(np.isfinite(d.qpos)):
+                raise FloatingPointError(f"orbit.find: the settling flight diverged at t = {d.time:.4f} s")
+    # on to the next stroke reversal (the waveform's peak) with the command in force
+    ph = vehicle.pattern.phase
+    vehicle.fly(max(1, int(round((math.floor(ph + 1e-9) + 1.0 - ph) / f / h))))
+    vehicle.after_step()
+    parts = {}
+    for name, bit in PARTS.items():
+        arr = np.zeros(mujoco.mj_stateSize(m, bit))
+        mujoco.mj_getState(m, d, arr, bit)
+        parts[name] = arr
+    na = vehicle.native
+    return Orbit(parts=parts, plugin=na.state(d).copy(), wings=na.wing_slice(), command=cmd,
+                 t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
+
+
+def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0)) -> None:
+    """Put ``vehicle`` (the robot; either engine) on ``orbit``: its torso frame at ``position`` (m), its
+    attitude the orbit's turned about the vertical to the heading ``rpy[2]`` (rad) and then by ``rpy[0]``,
+    ``rpy[1]`` (roll, pitch, rad, body axes), ``velocity`` (m/s, world) added to the body's.  The wings, drive
+    and wake come with it."""
+    from .drive import VoltageCommand, VoltageDrive
+
+    if vehicle.command_type is not VoltageCommand:
+        raise ValueError(f"orbit.start: the {vehicle.variant} variant has no orbit (the robot only)")
+    m, d = vehicle.model, vehicle.data
+    mujoco.mj_resetData(m, d)
+    for name, bit in PARTS.items():
+        arr = orbit.parts[name]
+        if arr.size != mujoco.mj_stateSize(m, bit):
+            raise ValueError(f"orbit.start: the orbit's {name} has {arr.size} values, this model {mujoco.mj_stateSize(m, bit)}"
+                             ": an orbit of another model")
+        mujoco.mj_setState(m, d, arr, bit)
+    if vehicle.native is not None:
+        st = vehicle.native.state(d)
+        if st.size != orbit.plugin.size:
+            raise ValueError("orbit.start: the orbit's native state does not fit this model")
+        st[:] = orbit.plugin
+    else:
+        vehicle.aero.restore(orbit.plugin[orbit.wings], t_prev=orbit.t_prev)
+    # the rigid motion: the whole vehicle turned (R_new = Rz(yaw - yaw_orbit) R_orbit R_xy(roll, pitch)) and
+    # moved (torso to position); the wings' joints are relative and the angular velocity is in body axes: only
+    # the linear velocity (and the free joint's warm-start acceleration) turn with it
+    q = d.qpos[3:7].copy()
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    yaw_orbit = math.atan2(R[3], R[0])
+    q_yaw, q_rp, q_new = np.zeros(4), np.zeros(4), np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q_yaw, np.array([0.0, 0.0, 1.0]), float(rpy[2]) - yaw_orbit)
+    mujoco.mju_euler2Quat(q_rp, np.array([float(rpy[0]), float(rpy[1]), 0.0]), "XYZ")
+    mujoco.mju_mulQuat(q_new, q_yaw, q)
+    mujoco.mju_mulQuat(q_new, q_new.copy(), q_rp)
+    q_new /= np.linalg.norm(q_new)
+    R_new = np.zeros(9)
+    mujoco.mju_quat2Mat(R_new, q_new)
+    turn = R_new.reshape(3, 3) @ R.reshape(3, 3).T
+    d.qpos[:3] = np.asarray(position, dtype=float)
+    d.qpos[3:7] = q_new
+    d.qvel[:3] = turn @ d.qvel[:3] + np.asarray(velocity, dtype=float)
+    d.qacc_warmstart[:3] = turn @ d.qacc_warmstart[:3]  # (the free joint's linear part is in world axes too)
+    vehicle.pattern = VoltageDrive(orbit.command, t0=orbit.t0)
+    vehicle.pattern.clock(d.time)
+    if vehicle.native is not None:
+        na, data = vehicle.native, d
+        na.command(data, orbit.command, t0=orbit.t0)
+        vehicle._native_wind()
+        vehicle.pattern.on_command = lambda cmd: na.command(data, cmd)
+    mujoco.mj_forward(m, d)

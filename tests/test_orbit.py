@@ -1,0 +1,137 @@
+"""The robot's start on its free hover motion (flapsim.hover.orbit): against the held-body release, across
+engines, under rigid motions, through the cache."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from flapsim import scenario as scenario_mod
+from flapsim.hover import orbit, sim, trim_cache
+from flapsim.hover.vehicle import Hummingbird
+
+BEAT = 294  # steps of 0.1 ms in a 34 Hz wingbeat (294.1)
+
+
+@pytest.fixture(scope="module")
+def found():
+    cfg = scenario_mod.load("hover").aero_config()
+    return cfg, sim.trim_for("robot", cfg), sim.orbit_for("robot", cfg)
+
+
+def _body(v):
+    d = v.data
+    return np.concatenate([d.qpos[:7], d.qvel[:6]]).copy()
+
+
+def _fly(v, beats):
+    """The body (torso position, quaternion, velocity, body rates) at the end of each of ``beats`` wingbeats."""
+    out = []
+    for _ in range(beats):
+        if v.native is not None:
+            v.fly(BEAT)
+        else:
+            for _ in range(BEAT):
+                v.step()
+        out.append(_body(v))
+    return np.array(out)
+
+
+def _tilt_change_deg(q0, q1):
+    """Angle between the body z axes of quaternions q0 and q1, deg."""
+    z = []
+    for q in (q0, q1):
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, q)
+        z.append(R.reshape(3, 3)[:, 2])
+    return math.degrees(math.acos(min(1.0, float(z[0] @ z[1]))))
+
+
+def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_release(found):
+    """With the command frozen, four wingbeats after the start: from the held-body release at the trim the body
+    tips by tens of degrees (it had no recoil while held; measured 22 deg); from the orbit by about a degree."""
+    cfg, tr, orb = found
+    v = Hummingbird("robot", config=cfg)
+    orbit.start(v, orb, position=(0.0, 0.0, 0.3))
+    b0 = _body(v)
+    on = _fly(v, 4)[-1]
+    v.reset(tr.command, position=(0.0, 0.0, 0.3), rpy=(0.0, tr.body_pitch, 0.0))
+    v.hold(6, tr.command.frequency)
+    v.release()
+    h0 = _body(v)
+    held = _fly(v, 4)[-1]
+    tilt_on, tilt_held = _tilt_change_deg(b0[3:7], on[3:7]), _tilt_change_deg(h0[3:7], held[3:7])
+    dv_on, dv_held = np.linalg.norm(on[7:10] - b0[7:10]), np.linalg.norm(held[7:10] - h0[7:10])
+    print(f"four wingbeats: orbit {tilt_on:.2f} deg, {1000 * dv_on:.1f} mm/s; held release {tilt_held:.2f} deg, "
+          f"{1000 * dv_held:.1f} mm/s")
+    assert tilt_held > 10.0 and tilt_on < 3.0 and tilt_on < 0.1 * tilt_held, (tilt_on, tilt_held)
+    assert dv_on < 0.03 and dv_on < 0.3 * dv_held, (dv_on, dv_held)
+    # the free robot hovers near upright, not at the held-body trim's pitch
+    assert abs(orb.body_pitch) < math.radians(2.0) < abs(tr.body_pitch)
+
+
+def test_the_python_engine_starts_on_the_same_orbit_bit_for_bit(found):
+    cfg, _, orb = found
+    runs = []
+    for engine in ("native", "python"):
+        v = Hummingbird("robot", config=cfg, engine=engine)
+        orbit.start(v, orb, position=(0.0, 0.0, 0.3))
+        runs.append(_fly(v, 2))
+    np.testing.assert_array_equal(runs[1], runs[0])
+
+
+def test_a_moved_and_turned_start_flies_the_same_motion_moved_and_turned(found):
+    """Rigid-motion invariance: started at another position and heading, the torso's path relative to its start,
+    turned back by the heading, its body rates and its wings' joints are those of the plain start (the wake and
+    drive states are body-relative; only the linear velocity and the free joint's warm start turn)."""
+    cfg, _, orb = found
+    psi = 1.0
+    c, s = math.cos(psi), math.sin(psi)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    a = Hummingbird("robot", config=cfg)
+    orbit.start(a, orb, position=(0.0, 0.0, 0.3))
+    A = _fly(a, 3)
+    b = Hummingbird("robot", config=cfg)
+    orbit.start(b, orb, position=(0.5, -0.2, 1.0), rpy=(0.0, 0.0, psi))
+    B = _fly(b, 3)
+    np.testing.assert_allclose(B[:, :3] - [0.5, -0.2, 1.0], (Rz @ (A[:, :3] - [0.0, 0.0, 0.3]).T).T, atol=1e-12)
+    np.testing.assert_allclose(B[:, 7:10], (Rz @ A[:, 7:10].T).T, atol=1e-11)
+    np.testing.assert_allclose(B[:, 10:], A[:, 10:], atol=1e-10)
+    np.testing.assert_allclose(b.data.qpos[7:], a.data.qpos[7:], atol=1e-11)
+    # a roll offset is a rotation in body axes: the start's body z axis is tilted by it from the orbit's
+    e = Hummingbird("robot", config=cfg)
+    orbit.start(e, orb, position=(0.0, 0.0, 0.3), rpy=(math.radians(20.0), 0.0, 0.0))
+    orbit.start(a, orb, position=(0.0, 0.0, 0.3))
+    assert _tilt_change_deg(a.data.qpos[3:7], e.data.qpos[3:7]) == pytest.approx(20.0, abs=1e-9)
+
+
+def test_the_orbit_round_trips_through_the_cache(found, tmp_path, monkeypatch):
+    _, _, orb = found
+    monkeypatch.setenv("FLAPSIM_CACHE_DIR", str(tmp_path))
+    assert trim_cache.store_orbit("k" * 64, orb) is not None
+    back = trim_cache.load_orbit("k" * 64, type(orb.command))
+    assert back is not None and back.command == orb.command and back.wings == orb.wings
+    np.testing.assert_array_equal(back.plugin, orb.plugin)
+    for name in orbit.PARTS:
+        np.testing.assert_array_equal(back.parts[name], orb.parts[name])
+    assert (back.t0, back.body_pitch, back.seconds) == (orb.t0, orb.body_pitch, orb.seconds)
+    assert trim_cache.load_orbit("j" * 64, type(orb.command)) is None  # another key
+
+
+def test_orbit_refuses_what_it_cannot_start(found):
+    cfg, tr, orb = found
+    with pytest.raises(ValueError, match="the robot only"):
+        orbit.start(Hummingbird("actuated", config=cfg), orb)
+    with pytest.raises(ValueError, match="seconds"):
+        orbit.find(Hummingbird("robot", config=cfg), tr, None, seconds=float("nan"))
+
+
+def test_a_robot_run_starts_on_the_orbit_and_says_so():
+    import dataclasses
+
+    sc = scenario_mod.load("tilt")
+    s = sim.run(sc, seconds=0.2).summary
+    assert s["start"]["from"] == "orbit"
+    a = sim.run(dataclasses.replace(sc, variant="actuated"), seconds=0.2).summary
+    assert a["start"]["from"] == "held-body release"
