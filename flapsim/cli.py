@@ -443,7 +443,10 @@ def cmd_modes(args) -> int:
     if args.beats < 1:
         print("flapsim modes: --beats must be an integer >= 1", file=sys.stderr)
         return 2
-    lm = sim.linear_for(args.variant, AeroConfig(), progress=say, beats=args.beats)
+    if args.about == "orbit" and args.variant != "robot":
+        print(f"flapsim modes: --from orbit: the {args.variant} variant has no orbit (the robot only)", file=sys.stderr)
+        return 2
+    lm = sim.linear_for(args.variant, AeroConfig(), progress=say, beats=args.beats, about=args.about)
     if args.json:
         print(json.dumps({"variant": args.variant, "trim": lm.trim.as_dict(), **lm.as_dict()}, indent=2))
         return 0
@@ -559,10 +562,13 @@ def main(argv=None) -> int:
                    help="the controller (default: the scenario's controller_kind)")
     v.set_defaults(func=cmd_view)
     mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes", formatter_class=_Help,
-                       epilog='examples: flapsim modes; flapsim modes --variant actuated --json')
+                       epilog='examples: flapsim modes; flapsim modes --from orbit --beats 3; flapsim modes --variant actuated --json')
     mo.add_argument("--variant", choices=["robot", "actuated", "passive"], default="robot",
                     help="the robot as built (default), or an idealised servo-driven variant")
     mo.add_argument("--beats", type=int, default=1, help="wingbeats per identification run (default 1)")
+    mo.add_argument("--from", dest="about", choices=["held", "orbit"], default="held",
+                    help="identification runs released from the held body at the trim (default: what the LQR is "
+                         "designed on), or started on the robot's orbit")
     mo.add_argument("--json", action="store_true", help="print A, B (with units), the modes and the trim as JSON")
     mo.set_defaults(func=cmd_modes)
     t = sub.add_parser("tune", help="search hover-controller gains over disturbance cases, in parallel", formatter_class=_Help,

@@ -135,3 +135,19 @@ def test_a_robot_run_starts_on_the_orbit_and_says_so():
     assert s["start"]["from"] == "orbit"
     a = sim.run(dataclasses.replace(sc, variant="actuated"), seconds=0.2).summary
     assert a["start"]["from"] == "held-body release"
+
+
+def test_the_linear_model_from_the_orbit_agrees_with_the_held_one_on_the_unstable_mode(found):
+    """Two identifications of the robot's hover: 32 one-wingbeat flights from held-body releases at the trim
+    (what the LQR uses), and 32 from the orbit.  Their unstable longitudinal oscillation doubles within 10 %
+    of each other (measured 0.228 and 0.219 s); the orbit's model is about the orbit's command and pitch."""
+    cfg, _, orb = found
+    lon = ("x", "z", "vx", "vz", "pitch", "q")
+    held, on = sim.linear_for("robot", cfg), sim.linear_for("robot", cfg, about="orbit")
+    assert held.about == "held" and on.about == "orbit"
+    assert on.trim.command == orb.command and on.trim.body_pitch == orb.body_pitch
+    h, o = (next(m for m in lm.modes(lon) if m.kind == "unstable oscillatory") for lm in (held, on))
+    assert o.time_s == pytest.approx(h.time_s, rel=0.10), (o, h)
+    assert "about the orbit" in on.report()
+    with pytest.raises(ValueError, match="no orbit"):
+        sim.linear_for("actuated", cfg, about="orbit")

@@ -147,6 +147,7 @@ class LinearModel:
     trim: Trim
     inputs: tuple = INPUTS  # the columns of B: the command type's inputs
     input_units: tuple = INPUT_UNITS
+    about: str = "held"  # "held": identified from held-body releases at the trim; "orbit": from the orbit
 
     def discrete(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """``(Ad, Bd)`` of the model sampled every ``dt`` seconds with the input held (zero-order hold)."""
@@ -188,7 +189,8 @@ class LinearModel:
         beat = 1.0 / float(self.trim.command.frequency)  # one wingbeat, s
         n = max(1, int(round(T / beat)))
         what = "one-wingbeat" if n == 1 else f"{n}-wingbeat"
-        lines = [f"linear hover model about the trim (from the {what} map, T = {T * 1e3:.2f} ms; wingbeat "
+        about = "the orbit" if self.about == "orbit" else "the trim"
+        lines = [f"linear hover model about {about} (from the {what} map, T = {T * 1e3:.2f} ms; wingbeat "
                  f"{beat * 1e3:.2f} ms)",
                  "eigenvalue (1/s), kind, period, doubling time or half-life (also in wingbeats), dominant states"]
         for title, group in (("longitudinal (x, z, vx, vz, pitch, q)", LONGITUDINAL),
@@ -264,13 +266,36 @@ def _fly(vehicle: Hummingbird, trim: Trim, command: WingbeatCommand, dx: np.ndar
     return x0, _state(vehicle, R_trim)
 
 
+def _fly_orbit(vehicle: Hummingbird, orbit, command, dx: np.ndarray, beats: int, R_trim: np.ndarray):
+    """Start on ``orbit`` (flapsim.hover.orbit) offset by ``dx``, fly ``beats`` with ``command``; return the
+    measured state at the start and at the end."""
+    from .orbit import start
+
+    q_off = np.zeros(4)
+    ang = float(np.linalg.norm(dx[6:9]))
+    mujoco.mju_axisAngle2Quat(q_off, dx[6:9] / (ang or 1.0), ang)
+    rpy = np.zeros(3)
+    mujoco.mju_quat2Vel(rpy, q_off, 1.0)  # (the small rotation as roll, pitch, yaw: exact enough, and measured)
+    start(vehicle, orbit, position=np.array([0.0, 0.0, 0.3]) + dx[:3], rpy=tuple(rpy), velocity=dx[3:6],
+          angular_velocity=dx[9:12], command=command)
+    x0 = _state(vehicle, R_trim)
+    vehicle.fly(int(round(beats / command.frequency / vehicle.model.opt.timestep)))
+    return x0, _state(vehicle, R_trim)
+
+
 def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int = 6, progress=None,
-              threads: int | None = None) -> LinearModel:
+              threads: int | None = None, orbit=None) -> LinearModel:
     """The linear hover model of ``vehicle`` about ``trim`` (see the module docstring); 2 x (12 + k) runs
     for the k inputs of the trim's command type (6 wingbeat inputs; the robot's 4 voltage inputs), flown at
-    once in ``threads`` threads on the native engine (:func:`flapsim.hover.batch.run`; the same result)."""
+    once in ``threads`` threads on the native engine (:func:`flapsim.hover.batch.run`; the same result).
+
+    With ``orbit`` (a :class:`flapsim.hover.orbit.Orbit` of this vehicle) each flight starts on the free
+    robot's hover motion instead of from a held-body release after ``settle`` wingbeats, and the model is
+    about the orbit's command and body pitch (its ``trim`` is ``trim`` with those)."""
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
+    if orbit is not None:
+        trim = dataclasses.replace(trim, command=orbit.command, body_pitch=orbit.body_pitch)
     ctype = type(trim.command)
     inputs, units, input_steps = tuple(ctype.LIMITS), ctype.UNITS, ctype.FD_STEPS
     n, k = len(STATES), len(inputs)
@@ -284,11 +309,20 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
     for name, step in zip(inputs, input_steps):
         for sign in (1, -1):
             jobs.append((trim.command.changed(**{name: sign * step}), np.zeros(n)))
-    if progress:
+    if orbit is not None:
+        cp, sp = math.cos(trim.body_pitch), math.sin(trim.body_pitch)
+        R_trim = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])  # the orbit's pitch, heading 0
+        if progress:
+            progress(f"linearise: {len(jobs)} flights of {beats} wingbeat(s) from the robot's orbit")
+        flown = batch.run(vehicle, lambda v, job: _fly_orbit(v, orbit, job[0], job[1], beats, R_trim), jobs,
+                          threads=threads)
+    elif progress:
         progress(f"linearise: {len(jobs)} flights of {settle} + {beats} wingbeats (states +- "
                  + ", ".join(f"{s:g} {u}" for s, u in zip(STATE_STEPS, STATE_UNITS)) + "; inputs +- "
                  + ", ".join(f"{s:g} {u}" for s, u in zip(input_steps, units)) + ")")
-    flown = batch.run(vehicle, lambda v, job: _fly(v, trim, job[0], job[1], beats, settle), jobs, threads=threads)
+    if orbit is None:
+        flown = batch.run(vehicle, lambda v, job: _fly(v, trim, job[0], job[1], beats, settle), jobs,
+                          threads=threads)
     X0p, X0m, XTp, XTm = (np.zeros((n, n)) for _ in range(4))
     for j in range(n):
         (X0p[:, j], XTp[:, j]), (X0m[:, j], XTm[:, j]) = flown[2 * j], flown[2 * j + 1]
@@ -307,7 +341,7 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
                  "folded to their magnitude (see fold_negative)")
     L = logm(M) / T
     return LinearModel(A=L[:n, :n], B=L[:n, n:], Phi=Phi, Gamma=Gamma, period=T, trim=trim, inputs=inputs,
-                       input_units=tuple(units))
+                       input_units=tuple(units), about="held" if orbit is None else "orbit")
 
 
 def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:

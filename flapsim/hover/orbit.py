@@ -137,11 +137,13 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
                  t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
 
 
-def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0)) -> None:
+def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+          angular_velocity=(0.0, 0.0, 0.0), command=None) -> None:
     """Put ``vehicle`` (the robot; either engine) on ``orbit``: its torso frame at ``position`` (m), its
     attitude the orbit's turned about the vertical to the heading ``rpy[2]`` (rad) and then by ``rpy[0]``,
-    ``rpy[1]`` (roll, pitch, rad, body axes), ``velocity`` (m/s, world) added to the body's.  The wings, drive
-    and wake come with it."""
+    ``rpy[1]`` (roll, pitch, rad, body axes), ``velocity`` (m/s, world) and ``angular_velocity`` (rad/s, body
+    axes) added to the body's, flying ``command`` (default: the orbit's).  The wings, drive and wake come with
+    it."""
     from .drive import VoltageCommand, VoltageDrive
 
     if vehicle.command_type is not VoltageCommand:
@@ -180,12 +182,14 @@ def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0
     d.qpos[:3] = np.asarray(position, dtype=float)
     d.qpos[3:7] = q_new
     d.qvel[:3] = turn @ d.qvel[:3] + np.asarray(velocity, dtype=float)
+    d.qvel[3:6] += np.asarray(angular_velocity, dtype=float)
     d.qacc_warmstart[:3] = turn @ d.qacc_warmstart[:3]  # (the free joint's linear part is in world axes too)
-    vehicle.pattern = VoltageDrive(orbit.command, t0=orbit.t0)
+    cmd = orbit.command if command is None else command
+    vehicle.pattern = VoltageDrive(cmd, t0=orbit.t0)
     vehicle.pattern.clock(d.time)
     if vehicle.native is not None:
         na, data = vehicle.native, d
-        na.command(data, orbit.command, t0=orbit.t0)
+        na.command(data, cmd, t0=orbit.t0)
         vehicle._native_wind()
         vehicle.pattern.on_command = lambda cmd: na.command(data, cmd)
     mujoco.mj_forward(m, d)

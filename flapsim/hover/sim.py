@@ -45,21 +45,37 @@ def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | N
     return _TRIMS[key]
 
 
-def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1):
-    """The linear hover model of ``variant`` about its trim, from ``beats``-wingbeat runs (once per process)."""
+def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1, about: str = "held"):
+    """The linear hover model of ``variant`` from ``beats``-wingbeat runs (once per process, and cached):
+    ``about="held"`` (default; what the LQR is designed on) from held-body releases at the trim;
+    ``"orbit"`` (the robot only) from flights that start on its orbit (:func:`orbit_for`), about the orbit's
+    command and body pitch.  The held releases' input columns see the drive settled at the changed input
+    (it flaps at it through the held wingbeats); one wingbeat from the orbit sees only the start of the
+    motors' response to it, so its input columns are smaller (see the README)."""
     from . import linear
 
-    key = (variant, config, beats)
+    if about not in ("orbit", "held"):
+        raise ValueError(f"about must be 'held' or 'orbit', got {about!r}")
+    if about == "orbit" and variant != "robot":
+        raise ValueError(f"about='orbit': the {variant} variant has no orbit (the robot only)")
+    use_orbit = about == "orbit"
+    key = (variant, config, beats, use_orbit)
     if key not in _LINEAR:
+        import hashlib
+
         from . import trim_cache
 
         vehicle = Hummingbird(variant, config=config)
         tr = trim_for(variant, config, progress)
-        k = trim_cache.key(vehicle.model, config, {"linear": True, "beats": beats, "settle": 6,
-                                                   "trim": tr.as_dict()})
-        lm = trim_cache.load_linear(k, tr)
+        orb = orbit_for(variant, config, progress) if use_orbit else None
+        settings = {"linear": True, "beats": beats, "settle": 6, "trim": tr.as_dict()}
+        if orb is not None:
+            settings["orbit"] = hashlib.sha256(orb.plugin.tobytes() + orb.parts["qpos"].tobytes()
+                                               + orb.parts["qvel"].tobytes()).hexdigest()
+        k = trim_cache.key(vehicle.model, config, settings)
+        lm = trim_cache.load_linear(k, on_orbit(tr, orb) if orb is not None else tr)
         if lm is None:
-            lm = linear.linearise(vehicle, tr, beats=beats, progress=progress)
+            lm = linear.linearise(vehicle, tr, beats=beats, progress=progress, orbit=orb)
             trim_cache.store_linear(k, lm)
         elif progress:
             progress(f"linearise: from the cache ({trim_cache.cache_dir()})")
@@ -77,7 +93,7 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
     if key not in _ORBITS:
         vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
         tr = trim_for(variant, config, progress, randomize=randomize)
-        lm = linear_for(variant, config, progress)
+        lm = linear_for(variant, config, progress)  # (the LQR that flies it there)
         weights = LQRWeights()
         k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": ORBIT_SETTLE_S, "trim": tr.as_dict(),
                                                    "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()})

@@ -122,7 +122,8 @@ def load_linear(k: str, trim: Trim):
     try:
         return LinearModel(A=np.array(data["A"]), B=np.array(data["B"]), Phi=np.array(data["Phi"]),
                            Gamma=np.array(data["Gamma"]), period=float(data["period"]), trim=trim,
-                           inputs=tuple(data["inputs"]), input_units=tuple(data["input_units"]))
+                           inputs=tuple(data["inputs"]), input_units=tuple(data["input_units"]),
+                           about=str(data.get("about", "held")))
     except (ValueError, KeyError, TypeError):
         return None
 
@@ -131,7 +132,7 @@ def store_linear(k: str, lm) -> Path | None:
     """Write linear model ``lm`` under key ``k`` (atomically); None when caching is off or not writable."""
     return _write("linear", k, {"A": lm.A.tolist(), "B": lm.B.tolist(), "Phi": lm.Phi.tolist(),
                                 "Gamma": lm.Gamma.tolist(), "period": lm.period, "inputs": list(lm.inputs),
-                                "input_units": list(lm.input_units)})
+                                "input_units": list(lm.input_units), "about": lm.about})
 
 
 def load_orbit(k: str, command_type):
