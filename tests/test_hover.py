@@ -379,3 +379,13 @@ def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
     assert "open loop" in out and "doubl" in out  # the growth line, however it was read
     assert main(["hover", "no_such_scenario"]) == 2
     assert "no scenario file" in capsys.readouterr().err
+
+
+def test_the_cascaded_controller_holds_the_robot_behind_its_own_sensors():
+    """Behind the robot's sensors (motion capture 30 ms late) the cascaded controller's robot gains hold the
+    hover (measured 3 s: RMS 1.3 cm, rocking 6.7 deg); the idealised vehicles' position damping of 1.5 rocked
+    it by 24-32 deg (RMS 4.8 cm)."""
+    sc = dataclasses.replace(scenario_mod.load("hover"), controller_kind="cascaded", seconds=3.0)
+    s = sim.run(sc).summary
+    assert s["controller"] == "CascadedHover" and s["sensors"] == "robot"
+    assert s["position_rms_m"] < 0.03 and s["max_rocking_deg"] < 12.0, s

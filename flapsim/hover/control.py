@@ -351,10 +351,12 @@ class HoverGains:
 
         The robot (motor-driven, passive pitch) gets a slower attitude loop (2.5 Hz: at 4 Hz its pitch loop,
         acting through the bias voltage, saturated at +-3.5 V in a limit cycle), more position integral
-        (0.4 Hz: its held-body trim leaves a pitch-moment offset in free flight) and the 0.8 Hz position loop.
-        Tuned with ideal sensors: behind the robot's own (``Sensors.robot``: 30 ms late motion capture) these
-        gains hover (0.5 cm RMS over 4 s at 136 Hz) but rock by up to 20 deg after a tilt or a push."""
-        base = {"robot": {"attitude_hz": 2.5, "position_hz": 0.8, "position_integral_hz": 0.4}}.get(variant, {})
+        (0.4 Hz) and a 0.6 Hz position loop with damping 0.7: behind the robot's own sensors
+        (``Sensors.robot``: motion capture 30 ms late) a damping of 1.5 made the velocity loop as fast as the
+        attitude loop, and the robot rocked by 24-32 deg (hover RMS 4.8 cm); with these gains it rocks by
+        about 7 deg (hover RMS 1.3 cm).  Without that delay it flew well with either (README)."""
+        base = {"robot": {"attitude_hz": 2.5, "position_hz": 0.6, "position_damping": 0.7,
+                          "position_integral_hz": 0.4}}.get(variant, {})
         return cls(**{**base, **overrides})
 
     def __post_init__(self) -> None:
