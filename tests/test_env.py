@@ -119,3 +119,38 @@ def test_an_idealised_variant_keeps_its_wingbeat_action():
     ts = env.reset()
     ts = env.step(env.task.trim_action)
     assert np.all(np.isfinite(ts.observation["position"]))
+
+
+def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
+    """With randomize_robots = 2 each episode's physics is the robot drawn from its seed (the same masses,
+    springs, stops and motor gains as Hummingbird(randomize=seed), a separately built model), it starts at that
+    robot's trim, and an episode of the same robot again has the same model (no draw compounds)."""
+    import dataclasses
+
+    from flapsim.hover.vehicle import Hummingbird
+
+    trims = {}
+
+    def trim_of(seed):  # a stand-in for the trim solve: a distinguishable command per robot, no seconds spent
+        base = env.task.nominal_trim
+        trims[seed] = dataclasses.replace(base, command=base.command.changed(bias=0.1 * (seed + 1)))
+        return trims[seed]
+
+    env = fenv.hover_env(seed=3, options=fenv.TaskOptions(randomize_robots=2, **{
+        k: 0.0 for k in ("start_position_m", "start_angle_deg", "start_velocity")}), time_limit=0.05)
+    env.task._trim_of = trim_of
+    seen = {}
+    for _ in range(8):
+        env.reset()
+        k, m = env.task.robot, env.physics.model.ptr
+        assert k in (0, 1)
+        ref = Hummingbird("robot", randomize=k, engine="python").model
+        for name in ("jnt_stiffness", "qpos_spring", "jnt_range", "actuator_gainprm", "actuator_biasprm",
+                     "body_mass", "body_inertia"):
+            np.testing.assert_allclose(getattr(m, name), getattr(ref, name), rtol=1e-12, err_msg=name)
+        np.testing.assert_array_equal(env.task.trim_action, trims[k].command.as_tuple())
+        seen.setdefault(k, m.body_mass.copy())
+        np.testing.assert_array_equal(m.body_mass, seen[k])
+    assert set(seen) == {0, 1}
+    with pytest.raises(ValueError, match="no build-to-build spread"):
+        fenv.HoverTask(env.task.nominal_trim, variant="actuated", options=fenv.TaskOptions(randomize_robots=2))

@@ -27,6 +27,11 @@ Three lines::
   ``hold_beats`` wingbeats with the body held so that the wake is periodic;
   optional steady wind, uniform in direction in the horizontal plane, of speed
   up to ``max_wind`` m/s (drawn per episode).
+* **Randomised robots** (``randomize_robots = N``): each episode flies one of N
+  robots drawn from the build-to-build spread
+  (:func:`flapsim.hover.vehicle.randomize_robot`, seeds 0 to N-1, chosen by the
+  episode's random state), started at and rewarded about its own trim (each
+  solved once, then kept in the trim cache); ``task.robot`` says which.
 
 The aerodynamics enter through :class:`flapsim.coupling.DmControlHook` in
 ``before_substep``, so composer's recompilation on reset is safe; the servos
@@ -54,7 +59,8 @@ from ..aero import AeroConfig
 from ..coupling import DmControlHook
 from ..paths import model_path
 from .drive import VoltageDrive
-from .vehicle import KEYFRAME, SERVO_VARIANTS, TORSO, VARIANTS, drive, flap_held, place_wings, release, servos_for
+from .vehicle import (KEYFRAME, SERVO_VARIANTS, TORSO, VARIANTS, drive, flap_held, place_wings, randomize_robot,
+                      release, servos_for)
 from .wingbeat import LIMITS, ModulatedWingbeat
 
 __all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
@@ -86,6 +92,9 @@ class TaskOptions:
     hold_beats : int
         Wingbeats flapped with the body held before the episode starts (6: the secondary wake fills, as in the
         trim).
+    randomize_robots : int
+        0 (default): the nominal robot.  N > 0: each episode flies one of N robots drawn from the build-to-build
+        spread (seeds 0 to N-1; the robot variant only), each from its own trim.
     """
 
     setpoint: tuple = (0.0, 0.0, 0.3)
@@ -100,6 +109,7 @@ class TaskOptions:
     box_m: float = 0.5
     floor_margin: float = 0.03
     hold_beats: int = 6
+    randomize_robots: int = 0
 
     def __post_init__(self) -> None:
         if len(self.setpoint) != 3 or not all(math.isfinite(float(v)) for v in self.setpoint):
@@ -113,8 +123,9 @@ class TaskOptions:
         for name in ("control_timestep", "position_scale", "tilt_scale_deg", "box_m"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"TaskOptions.{name} must be positive, got {getattr(self, name)!r}")
-        if not isinstance(self.hold_beats, int):
-            raise ValueError(f"TaskOptions.hold_beats must be an integer, got {self.hold_beats!r}")
+        for name in ("hold_beats", "randomize_robots"):
+            if not isinstance(getattr(self, name), int):
+                raise ValueError(f"TaskOptions.{name} must be an integer, got {getattr(self, name)!r}")
 
 
 class _Scene(composer.Entity):
@@ -126,6 +137,11 @@ class _Scene(composer.Entity):
     @property
     def mjcf_model(self):
         return self._mjcf_root
+
+
+#: The model arrays :func:`flapsim.hover.vehicle.randomize_robot` changes.
+_RANDOMISED = ("jnt_stiffness", "qpos_spring", "jnt_range", "actuator_gainprm", "actuator_biasprm", "body_mass",
+               "body_inertia")
 
 
 def _rpy_quat(rpy) -> np.ndarray:
@@ -146,14 +162,28 @@ class HoverTask(composer.Task):
         cycle, within Flappy's limits) or an idealised servo-driven variant (the action is the wingbeat command).
     options : TaskOptions
     config : AeroConfig, optional
+    trim_of : callable, optional
+        ``trim_of(seed)``: the trim of the robot drawn from ``seed``, for ``options.randomize_robots`` (default:
+        :func:`flapsim.hover.sim.trim_for`, solved once per robot and cached).
     """
 
     def __init__(self, trim, *, variant: str = "robot", options: TaskOptions | None = None,
-                 config: AeroConfig | None = None):
+                 config: AeroConfig | None = None, trim_of=None):
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {sorted(VARIANTS)}, got {variant!r}")
         self.options = options or TaskOptions()
-        self.trim = trim
+        if self.options.randomize_robots and variant != "robot":
+            raise ValueError(f"TaskOptions.randomize_robots draws robots: the {variant} variant has no "
+                             "build-to-build spread")
+        self.nominal_trim = self.trim = trim
+        self.robot = None  # the seed of the episode's randomised robot; None: the nominal one
+        if trim_of is None:
+            def trim_of(seed, _cfg=config or AeroConfig()):
+                from .sim import trim_for
+
+                return trim_for("robot", _cfg, randomize=seed)
+        self._trim_of = trim_of
+        self._nominal = None  # (model address, the nominal values randomize_robot changes)
         self.variant = variant
         self._root = _Scene(str(model_path(VARIANTS[variant])))
         self._hook = DmControlHook(config=config, wind=lambda t: self._wind)
@@ -217,8 +247,24 @@ class HoverTask(composer.Task):
 
     def initialize_episode(self, physics, random_state):
         self._bind(physics)
-        o, tr = self.options, self.trim
+        o = self.options
         m, d = physics.model.ptr, physics.data.ptr
+        self.robot = None
+        self.trim = self.nominal_trim
+        if o.randomize_robots:
+            # composer compiles a fresh model every episode by default; if it does not, the nominal values are put
+            # back first, so that no draw compounds on the last
+            if self._nominal is None or self._nominal[0] != m._address:
+                self._nominal = (m._address, {n: getattr(m, n).copy() for n in _RANDOMISED})
+            else:
+                for n, arr in self._nominal[1].items():
+                    getattr(m, n)[...] = arr
+            self.robot = int(random_state.randint(o.randomize_robots))
+            randomize_robot(m, self.robot)
+            mujoco.mj_setConst(m, d)  # the subtree masses of the new masses
+            self.trim = self._trim_of(self.robot)
+        tr = self.trim
+        self.trim_action = np.array(tr.command.as_tuple())
         mujoco.mj_resetDataKeyframe(m, d, m.key(KEYFRAME).id)
         u = lambda scale, k=3: random_state.uniform(-scale, scale, k) if scale > 0 else np.zeros(k)  # noqa: E731
         pos = self._setpoint + u(o.start_position_m)
