@@ -207,3 +207,28 @@ def test_the_tip_path_of_a_stroke_is_the_logged_tips_and_flushes_follow_the_batc
     logged = np.array([p[0] for tt, p in sorted(zip(t_tip, tips["Points3D:positions"])) if t0 <= tt < t1])
     assert len(drawn) == len(logged) + 1 or len(drawn) == len(logged)
     np.testing.assert_allclose(drawn[-len(logged):], logged, rtol=1e-5, atol=1e-7)
+
+
+def test_every_row_carries_a_wingbeat_timeline_that_counts_the_reversals_in_pairs(recorded):
+    """Beside sim_time each row has a ``wingbeat`` sequence: the wingbeats completed since the start, counted
+    as pairs of stroke reversals.  Against the reversals the recording itself marks (the wake is redrawn at
+    each one that has a wake): the count never falls and steps up by one at every second reversal."""
+    from rerun.chunk import RrdReader
+
+    path, run, (temporal, _) = recorded
+    t_all, b_all = [], []
+    for ch in RrdReader(str(path)).stream():
+        if ch.entity_path == "/plots/robofly/lift" and not ch.is_static:
+            rb = ch.to_record_batch()
+            assert "wingbeat" in ch.timeline_names
+            t_all.append(np.asarray(rb.column("sim_time").cast("int64").to_numpy(), dtype=float) * 1e-9)
+            b_all.append(np.asarray(rb.column("wingbeat").to_numpy(), dtype=np.int64))
+    t, b = np.concatenate(t_all), np.concatenate(b_all)
+    order = np.argsort(t)
+    t, b = t[order], b[order]
+    assert b[0] == 0 and np.all(np.diff(b) >= 0) and np.all(np.diff(b) <= 1)
+    redraws = np.sort(temporal["/world/wake/robofly"][0])
+    steps_up = t[1:][np.diff(b) == 1]
+    # Robofly starts mid-stroke: every reversal has a wake, and the count steps up at every second one
+    assert len(redraws) >= 2
+    np.testing.assert_allclose(steps_up, redraws[1::2], atol=1e-9)

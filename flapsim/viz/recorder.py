@@ -112,6 +112,7 @@ class RerunRecorder:
         self._wall = 0.0  # seconds spent logging steps and flushing
         self.setup_s = 0.0  # seconds spent starting the recording (import, static scene)
         self._count = 0  # accepted steps seen
+        self._reversals = 0  # the first wing's stroke reversals seen: the wingbeat timeline counts them in pairs
         self._rows = 0  # rows buffered
         self._tip_from = 0  # buffered rows whose tips were drawn with the last reversal's stroke
         self._rev: dict = {}  # entity -> [(time, strips, colors)] of the reversals since the last flush
@@ -279,6 +280,7 @@ class RerunRecorder:
         B, nb = self.batch, len(self._bodies)
         nc = len(COMPONENT_NAMES)
         self._t = np.empty(B)
+        self._b = np.empty(B, dtype=np.int64)  # the wingbeat (its number since the start) of each row
         self._pose = np.empty((B, nb, 7))
         # raw per-wing rows: loads, frame vectors, strip points, angles and wake scalars
         self._raw = []
@@ -321,6 +323,8 @@ class RerunRecorder:
         t0 = time.perf_counter()
         try:
             self._count += 1
+            if aero.wings and aero.wings[0].out.reversal:
+                self._reversals += 1
             reversal = any(w.out.reversal for w in aero.wings)
             if reversal:
                 self._reversal(data)
@@ -335,6 +339,7 @@ class RerunRecorder:
         """Copy this step's raw values into the buffers (the arithmetic waits for :meth:`flush`)."""
         i = self._rows
         self._t[i] = data.time
+        self._b[i] = self.wingbeat
         views = self._data_views
         if views is None or views[0] is not data:  # MjData's arrays never move: wrap them once
             views = self._data_views = (data, data.xpos, data.xquat)
@@ -360,13 +365,13 @@ class RerunRecorder:
             wake[i] = (st.downwash, st.s[w.aero._ref], st.strokes)
         if self._pending_points:
             for name, p in self._pending_points.items():
-                self._points.setdefault(name, []).append((self._t[i], p))
+                self._points.setdefault(name, []).append((self._t[i], self._b[i], p))
             self._pending_points = {}
         if self._pending_extra:
             # only at the rows they were logged at (a controller's twice a wingbeat): rows of NaN in between
             # broke their lines into dots
             for name, v in self._pending_extra.items():
-                self._extra[name].append((self._t[i], v))
+                self._extra[name].append((self._t[i], self._b[i], v))
             self._pending_extra = {}
         self._rows += 1
         self._logged += 1
@@ -391,7 +396,7 @@ class RerunRecorder:
         # here, sent with their rows at the next flush: a flush at every reversal, 68 a second on the robot,
         # made so many chunks that the file's index, kept in memory until it is closed, grew without bound)
         n = self._rows
-        self.rec.set_time("sim_time", duration=float(data.time))
+        self._set_time(float(data.time), self.wingbeat)
         for k, w in enumerate(self.aero.wings):
             pending = self._tips_of(k, n)[self._tip_from:] if n > self._tip_from else np.zeros((0, 3))
             tips = self._tips[w.name] + [pending]
@@ -423,8 +428,24 @@ class RerunRecorder:
     def _strips(self, entity: str, t: float, strips: list, colors: list) -> None:
         """Keep one reversal's line strips for ``entity``; :meth:`flush` sends every reversal's in one chunk (a
         chunk per reversal and entity made most of the file's index, which Rerun keeps in memory)."""
-        self._rev.setdefault(entity, []).append((t, [np.asarray(p, dtype=np.float32) for p in strips],
+        self._rev.setdefault(entity, []).append((t, self.wingbeat, [np.asarray(p, dtype=np.float32) for p in strips],
                                                  [list(c) for c in colors]))
+
+    @property
+    def wingbeat(self) -> int:
+        """Wingbeats completed since the recording started (the first wing's stroke reversals, in pairs): the
+        ``wingbeat`` timeline, beside ``sim_time``."""
+        return self._reversals // 2
+
+    def _columns(self, t, beats) -> list:
+        """The two time columns of rows at times ``t`` (s) in wingbeats ``beats``."""
+        rr = self.rr
+        return [rr.TimeColumn("sim_time", duration=np.asarray(t, dtype=float)),
+                rr.TimeColumn("wingbeat", sequence=np.asarray(beats, dtype=np.int64))]
+
+    def _set_time(self, t: float, beat: int) -> None:
+        self.rec.set_time("sim_time", duration=t)
+        self.rec.set_time("wingbeat", sequence=int(beat))
 
     def flush(self, final: bool = False) -> None:
         """Send the buffered rows and flush them to the file (``final``: the paths are drawn whatever their age)."""
@@ -434,18 +455,18 @@ class RerunRecorder:
         t0 = time.perf_counter()
         for entity, rows in self._rev.items():  # the reversals' line strips, one chunk per entity
             if rows:
-                strips = [p for _, ps, _ in rows for p in ps]
-                colors = [c for _, _, cs in rows for c in cs]
-                self.rec.send_columns(entity, [rr.TimeColumn("sim_time", duration=np.array([r[0] for r in rows]))],
+                strips = [p for _, _, ps, _ in rows for p in ps]
+                colors = [c for _, _, _, cs in rows for c in cs]
+                self.rec.send_columns(entity, self._columns([r[0] for r in rows], [r[1] for r in rows]),
                                       rr.LineStrips3D.columns(strips=strips, colors=colors).partition(
-                                          [len(r[1]) for r in rows]))
+                                          [len(r[2]) for r in rows]))
                 self._rev[entity] = []
         n = self._rows
         if n == 0:
             self.rec.flush()
             self._wall += time.perf_counter() - t0
             return
-        idx = [rr.TimeColumn("sim_time", duration=self._t[:n])]
+        idx = self._columns(self._t[:n], self._b[:n])
         send = self.rec.send_columns
         for k, raw in enumerate(self._raw):
             raw["frame"][:n, 5] = self._tips_of(k, n)
@@ -483,8 +504,8 @@ class RerunRecorder:
         for name, rows in self._points.items():
             if rows:
                 ts = np.array([r[0] for r in rows])
-                pts = np.array([r[1] for r in rows])
-                send(f"world/{name}", [rr.TimeColumn("sim_time", duration=ts)], rr.Points3D.columns(positions=pts))
+                pts = np.array([r[2] for r in rows])
+                send(f"world/{name}", self._columns(ts, [r[1] for r in rows]), rr.Points3D.columns(positions=pts))
                 # the drawn path is the last PATH_POINTS points: only those are kept (memory stays bounded), and
                 # it is redrawn at most every PATH_EVERY_S of simulated time (each redraw is a whole line strip:
                 # at every flush, twice a wingbeat, it made most of the file)
@@ -492,14 +513,13 @@ class RerunRecorder:
                 self._paths[name] = [path]
                 if float(ts[-1]) >= self._path_logged.get(name, -math.inf) + PATH_EVERY_S or final:
                     self._path_logged[name] = float(ts[-1])
-                    self.rec.set_time("sim_time", duration=float(ts[-1]))
+                    self._set_time(float(ts[-1]), int(rows[-1][1]))
                     self.rec.log(f"world/{name}_path", rr.LineStrips3D([path], colors=[[40, 160, 60]]))
                 self._points[name] = []
         for name, rows in self._extra.items():
             if rows:
-                ts = np.array([r[0] for r in rows])
-                send(f"plots/extra/{name}", [rr.TimeColumn("sim_time", duration=ts)],
-                     rr.Scalars.columns(scalars=np.array([r[1] for r in rows])))
+                send(f"plots/extra/{name}", self._columns([r[0] for r in rows], [r[1] for r in rows]),
+                     rr.Scalars.columns(scalars=np.array([r[2] for r in rows])))
                 self._extra[name] = []
         self.rec.flush()
         self._rows = 0
