@@ -178,7 +178,8 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
 
 
 def _hover_wall() -> dict:
-    """Wall time of the default 6 s ``flapsim hover`` from an empty trim cache and again from a warm one."""
+    """Wall time of the default 6 s ``flapsim hover`` from an empty trim cache (trim, linear model and orbit
+    computed) and again from a warm one."""
     import os
 
     from . import scenario
@@ -188,13 +189,15 @@ def _hover_wall() -> dict:
     with tempfile.TemporaryDirectory(prefix="flapsim-bench-cache-") as tmp:
         os.environ["FLAPSIM_CACHE_DIR"] = tmp
         try:
-            sim._TRIMS.clear()  # this process's memory of trims and linear models too
+            sim._TRIMS.clear()  # this process's memory of trims, linear models and orbits too
             sim._LINEAR.clear()
+            sim._ORBITS.clear()
             t0 = time.perf_counter()
             r = sim.run(scenario.load("hover"))
             cold = time.perf_counter() - t0
             sim._TRIMS.clear()
-            sim._LINEAR.clear()  # the warm run reads both from the disk cache, as a new process would
+            sim._LINEAR.clear()  # the warm run reads them from the disk cache, as a new process would
+            sim._ORBITS.clear()
             t0 = time.perf_counter()
             sim.run(scenario.load("hover"))
             warm = time.perf_counter() - t0
