@@ -160,6 +160,11 @@ def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
     assert len(t) == len(r.t)  # one point per controller update
     pts = np.array([row[0] for row in rows["Points3D:positions"]])[np.argsort(t)]
     np.testing.assert_allclose(pts, r.position, rtol=1e-6, atol=1e-9)  # Rerun stores positions as float32
+    # the robot starts on its orbit, seconds into the simulation's clock: the recording counts scenario time,
+    # as the run's own rows do (each point goes with the next logged row: within rrd_every steps of it)
+    lag = np.sort(t) - r.t
+    assert np.all(lag > -1e-9) and np.all(lag < sc.rrd_every * 1e-4 + 1e-9), lag
+    assert r.summary["start"]["from"] == "orbit" and np.min(temporal["/plots/left/lift"][0]) < 1e-3
 
 
 def test_no_static_component_shadows_a_temporal_one(recorded):

@@ -251,6 +251,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
 
         orbit_mod.start(hb, orb, position=sc.start_position, rpy=tuple(rpy),
                         velocity=np.asarray(sc.start_velocity, dtype=float) + kicks)
+        if recorder is not None:
+            recorder.time_origin = float(d.time)  # the recording's sim_time is the scenario's time
         if native is not None:
             lift_prev, work_prev = orb.plugin[lift_i], orb.plugin[work_i]
     else:

@@ -112,6 +112,9 @@ class RerunRecorder:
         self._wall = 0.0  # seconds spent logging steps and flushing
         self.setup_s = 0.0  # seconds spent starting the recording (import, static scene)
         self._count = 0  # accepted steps seen
+        #: The simulation time that the recording's ``sim_time`` counts from, s (0: the simulation's own clock; a
+        #: run that starts later, as the robot's from its orbit, sets its start here).
+        self.time_origin = 0.0
         self._reversals = 0  # the first wing's stroke reversals seen: the wingbeat timeline counts them in pairs
         self._rows = 0  # rows buffered
         self._tip_from = 0  # buffered rows whose tips were drawn with the last reversal's stroke
@@ -338,7 +341,7 @@ class RerunRecorder:
     def _row(self, data) -> None:
         """Copy this step's raw values into the buffers (the arithmetic waits for :meth:`flush`)."""
         i = self._rows
-        self._t[i] = data.time
+        self._t[i] = data.time - self.time_origin
         self._b[i] = self.wingbeat
         views = self._data_views
         if views is None or views[0] is not data:  # MjData's arrays never move: wrap them once
@@ -396,13 +399,14 @@ class RerunRecorder:
         # here, sent with their rows at the next flush: a flush at every reversal, 68 a second on the robot,
         # made so many chunks that the file's index, kept in memory until it is closed, grew without bound)
         n = self._rows
-        self._set_time(float(data.time), self.wingbeat)
+        t_rec = float(data.time) - self.time_origin
+        self._set_time(t_rec, self.wingbeat)
         for k, w in enumerate(self.aero.wings):
             pending = self._tips_of(k, n)[self._tip_from:] if n > self._tip_from else np.zeros((0, 3))
             tips = self._tips[w.name] + [pending]
             path = np.concatenate(tips)
             if len(path) > 1:
-                self._strips(f"world/tip_path/{w.name}", float(data.time), [path], [[60, 60, 200]])
+                self._strips(f"world/tip_path/{w.name}", t_rec, [path], [[60, 60, 200]])
             self._tips[w.name] = [path[-1:]] if len(path) else []
             wake = w.state.wake
             if not wake.count:
@@ -422,7 +426,7 @@ class RerunRecorder:
                     pts = O + r * (np.cos(th)[:, None] * e_ref + np.sin(th)[:, None] * side) + Z * up
                     strips.append(pts)
                     colors.append([200, 60, 60] if wake.gamma[f, :, j].sum() > 0 else [60, 120, 200])
-            self._strips(f"world/wake/{w.name}", float(data.time), strips, colors)
+            self._strips(f"world/wake/{w.name}", t_rec, strips, colors)
         self._tip_from = n
 
     def _strips(self, entity: str, t: float, strips: list, colors: list) -> None:
