@@ -212,13 +212,22 @@ class Sensors:
             mujoco.mju_axisAngle2Quat(dq, *_axis_angle(gyro * (t - self._t_prev)))
             q = np.zeros(4)
             mujoco.mju_mulQuat(q, self._q_est, dq)
-            self._q_est = q / np.linalg.norm(q)
+            self._q_est = q / math.sqrt(q.dot(q))  # (np.linalg.norm's own arithmetic, without its overhead)
         self._t_prev = t
-        self._q_hist.append((t, self._q_est.copy()))
-        while self._q_hist and self._q_hist[0][0] < t - self.mocap_delay - 0.02:
-            self._q_hist.popleft()
+        hist = self._q_hist
+        hist.append((t, self._q_est.copy()))
+        while hist and hist[0][0] < t - self.mocap_delay - 0.02:
+            hist.popleft()
         for ts, qm in arrived:
-            then = min(self._q_hist, key=lambda h: abs(h[0] - ts))[1]
+            # the estimate nearest in time to the sample (the first of two as near): the times increase, so the
+            # distance falls to its least and then rises
+            best, then = math.inf, None
+            for th, qh in hist:
+                dist = abs(th - ts)
+                if dist < best:
+                    best, then = dist, qh
+                elif dist > best:
+                    break
             err = np.zeros(3)
             inv = np.zeros(4)
             mujoco.mju_negQuat(inv, then)
@@ -229,7 +238,7 @@ class Sensors:
             mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self.ESTIMATOR_GAIN * err))
             q = np.zeros(4)
             mujoco.mju_mulQuat(q, self._q_est, dq)
-            self._q_est = q / np.linalg.norm(q)
+            self._q_est = q / math.sqrt(q.dot(q))
         return self._q_est.copy()
 
     def read(self, t: float) -> Reading | None:
@@ -270,7 +279,7 @@ class Sensors:
 
 def _axis_angle(v):
     """(axis, angle) of a rotation vector (any axis for a zero rotation)."""
-    a = float(np.linalg.norm(v))
+    a = math.sqrt(float(v.dot(v)))  # (np.linalg.norm's own arithmetic for a vector, without its overhead)
     return (v / a if a > 0 else np.array([1.0, 0.0, 0.0])), a
 
 
