@@ -187,7 +187,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     orb = orbit_for(sc.variant, cfg, progress=say, randomize=drawn) if sc.variant == "robot" else None
     wind = sc.wind_function()
     # a recording logs every wing's loads and wake per step from the Python step's arrays: it flies on the
-    # Python engine (the same trajectory, bit for bit: tests/test_native.py); otherwise the native one
+    # Python engine (the same step, bit for bit: tests/test_native.py; but one step at a time, so sampled
+    # sensors are read every step, not once per stretch: the closed loop differs slightly); else the native one
     hb = Hummingbird(sc.variant, config=cfg, wind=wind, randomize=drawn, engine="python" if rrd is not None else "auto")
     if wind is not None and not isinstance(wind, np.ndarray):  # a gust: its start is scenario time (from t0)
         h = hb.model.opt.timestep
