@@ -546,7 +546,7 @@ def main(argv=None) -> int:
                    help="the vehicle (default: the scenario's variant, the robot unless it says otherwise); actuated "
                         "and passive are the idealised servo-driven vehicles")
     h.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
-                   help="the controller (default: the scenario's controller_kind; auto: lqr on the robot, cascaded on the idealised variants)")
+                   help="the controller (default: the scenario's controller_kind; auto: lqr on the robot behind its own sensors, cascaded otherwise)")
     h.set_defaults(func=cmd_hover)
     v = sub.add_parser("view", help="fly a hover scenario in MuJoCo's passive viewer (needs a display)",
                        formatter_class=_Help,
@@ -561,7 +561,7 @@ def main(argv=None) -> int:
     v.add_argument("--controller", choices=["cascaded", "lqr"], default=None,
                    help="the controller (default: the scenario's controller_kind)")
     v.set_defaults(func=cmd_view)
-    mo = sub.add_parser("modes", help="linearise hover about the trim from full simulations; print the modes", formatter_class=_Help,
+    mo = sub.add_parser("modes", help="linearise hover from full simulations (about the trim, or with --from orbit about the robot's orbit); print the modes", formatter_class=_Help,
                        epilog='examples: flapsim modes; flapsim modes --from orbit --beats 3; flapsim modes --variant actuated --json')
     mo.add_argument("--variant", choices=["robot", "actuated", "passive"], default="robot",
                     help="the robot as built (default), or an idealised servo-driven variant")

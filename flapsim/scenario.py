@@ -7,11 +7,15 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     variant = "robot"             # the robot as built (default); or the idealised "actuated", "passive"
     seconds = 3.0                 # simulated time, s
     seed = 0                      # sensor noise
-    open_loop = false             # true: the trim command without feedback
+    open_loop = false             # true: the start command without feedback (the robot: its orbit's; else the trim's)
     open_loop_after_s = 0.0       # with open_loop: fly under the controller this long, then freeze its command
     rrd_every = 10                # with --rrd: log every N-th step
-    hold_beats = 6                # wingbeats flapped with the body held before t = 0 (the wake fills)
+    hold_beats = 6                # idealised variants: wingbeats flapped with the body held before t = 0 (the
+                                  # wake fills); the robot starts on its orbit (flapsim.hover.orbit) instead
     randomize_vehicle = false     # the robot only: draw this vehicle from the build-to-build spread, by seed
+    controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
+                                  # (default): lqr on the robot behind its own sensors (the cascaded controller
+                                  # rocks there), cascaded otherwise
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -21,10 +25,6 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     [setpoint]
     position_m = [0.0, 0.0, 0.3]
     yaw_deg = 0.0
-
-    controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
-                                  # (default): lqr for the robot (the cascaded controller rocks behind its
-                                  # sensors), cascaded for the idealised variants
 
     [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
     rate_hz = 68.0
@@ -37,13 +37,13 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     angle_rad = 0.1
     rate_rad_s = 2.0
     yaw_rad = 0.2
-    integral_m_s = 0.01           # integral of the position error (LQI)
-    integral_yaw_rad_s = 0.1      # integral of the yaw error
+    integral_m_s = 0.01           # integral of the position error (LQI), m s
+    integral_yaw_rad_s = 0.1      # integral of the yaw error, rad s
     input_fraction = 0.05         # of each wingbeat input's range
     error_limit_m = 0.05          # position error clipped to this per axis
     yaw_error_limit_rad = 0.3     # yaw error clipped to this (a vehicle that cannot hold yaw turns, holding place)
-    integral_limit_m_s = 0.06     # the error's integral held within this (anti-windup)
-    integral_yaw_limit_rad_s = 0.3  # the yaw error's integral held within this
+    integral_limit_m_s = 0.06     # the error's integral held within this (anti-windup), m s
+    integral_yaw_limit_rad_s = 0.3  # the yaw error's integral held within this, rad s
     reference_hz = 0.6            # setpoint changes through a reference model (0: none)
     delay_steps = 1               # control periods of lag modelled in the design
 
@@ -60,7 +60,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     [wind]
     steady_m_s = [0.0, 0.0, 0.0]
     gust_m_s = [0.0, 0.0, 0.0]    # added during [gust_start_s, gust_start_s + gust_duration_s], smooth edges
-    gust_start_s = 0.0
+    gust_start_s = 0.0            # scenario time, s (from the start: after the held beats, or the orbit start)
     gust_duration_s = 0.0
 
     [aero]
@@ -219,7 +219,9 @@ class WindProfile:
     """A steady wind plus one gust with smooth edges, as a function of simulation time.
 
     ``steady`` and ``gust`` are world-frame velocities, m/s; the gust acts over [``start``, ``start`` +
-    ``duration``] s, ramping in and out over ``min(0.1 s, duration / 4)`` on a half cosine.  The native
+    ``duration``] s, ramping in and out over ``min(0.1 s, duration / 4)`` on a half cosine.  A scenario's
+    profile (:meth:`Scenario.wind_function`) has its ``start`` in scenario time; the runner shifts it to
+    simulation time (by the held beats, or the orbit start's time).  The native
     step evaluates the same formula (flapsim.coupling.native), so both engines fly the same gust.
     """
 

@@ -450,7 +450,8 @@ class CascadedHover:
 
 
 class OpenLoop:
-    """No feedback: the trim command, always (to see how hover diverges)."""
+    """No feedback: the command it is reset with, always (the runner's: the robot's orbit command, else the
+    trim's), to see how hover diverges."""
 
     rate_hz = 34.0
 
@@ -465,8 +466,9 @@ class OpenLoop:
 class FreezeAfter:
     """A controller until ``t_off`` (s), then its last command, frozen: open loop from a controlled hover.
 
-    The vehicle then leaves a state that feedback held (wake, servos and body on their flight motion),
-    unlike :class:`OpenLoop`, which starts from the held-body release.
+    The vehicle then leaves a state that feedback held (wake, servos and body on their flight motion); with
+    :class:`OpenLoop` it flies without feedback from the start (the robot from its orbit, the idealised
+    variants from the held-body release).
     """
 
     def __init__(self, inner, t_off: float):

@@ -9,7 +9,7 @@ Three lines::
 * **Observations** (what a flight controller has): ``gyro`` (rad/s, IMU
   frame), ``accelerometer`` (m/s^2, IMU frame), ``position`` (m, world, e.g.
   motion capture), ``orientation`` (quaternion w x y z), ``setpoint`` (m) and
-  ``previous_action`` (the last wingbeat command).
+  ``previous_action`` (the last action: the robot's voltage command, or a variant's wingbeat command).
 * **Actions**: on the robot (the default vehicle) its voltage command ``(amplitude V, differential V,
   bias V, split_cycle cycles)``, bounded by :data:`flapsim.hover.drive.VOLTAGE_LIMITS` (Flappy's action
   bounds; each motor's voltage is also clipped to the 18 V supply), applied from the next step as the
@@ -24,13 +24,15 @@ Three lines::
 * **Start**: at the setpoint, offset uniformly by up to ``start_position_m``,
   ``start_angle_deg`` (roll, pitch, yaw about the trim attitude) and
   ``start_velocity``, wings on the pattern at the trim command, flapped for
-  ``hold_beats`` wingbeats with the body held so that the wake is periodic;
-  optional steady wind, uniform in direction in the horizontal plane, of speed
+  ``hold_beats`` wingbeats with the body held so that the wake is periodic, then
+  released (the robot too: unlike ``flapsim hover``, the task does not start
+  on the robot's orbit); optional steady wind, uniform in direction in the horizontal plane, of speed
   up to ``max_wind`` m/s (drawn per episode).
 * **Randomised robots** (``randomize_robots = N``): each episode flies one of N
   robots drawn from the build-to-build spread
   (:func:`flapsim.hover.vehicle.randomize_robot`, seeds 0 to N-1, chosen by the
-  episode's random state), started at and rewarded about its own trim (each
+  episode's random state), started at its own trim, whose command is the
+  effort term's reference (each
   solved once, then kept in the trim cache); ``task.robot`` says which.
 
 The aerodynamics enter through :class:`flapsim.coupling.DmControlHook` in

@@ -4,7 +4,7 @@ The trim (:mod:`flapsim.hover.trim`) flaps the wings with the body held, then re
 robot is far from the motion it hovers on: its body had no recoil while held, so within four wingbeats of
 the release it tips by 22 deg with the trim's command (``python -m pytest tests/test_orbit.py -k drifts -s``).  Its free
 hover attitude also differs from the held-body trim's (body pitch -6.2 deg held; the free robot hovers within
-0.2 deg of upright).
+about 0.2 deg of upright: -0.21 deg).
 
 :func:`find` flies the free robot in closed loop, with noise-free sensors and the LQR, at its setpoint for
 ``seconds`` (default 3 s: the start's transient is gone, the wake holds only strokes flown free), and keeps the

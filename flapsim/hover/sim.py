@@ -142,8 +142,9 @@ class HoverResult:
         Centre-of-mass position, m.
     setpoint : ndarray (n, 3)
     tilt_deg : ndarray
-    commands : ndarray (n, 6)
-        Wingbeat command (amplitude, differential, bias, split, frequency, pitch amplitude).
+    commands : ndarray (n, k)
+        The command's inputs in order (``command_limits``): the robot's 4 voltage inputs (amplitude,
+        differential, bias V, split cycle), the idealised variants' 6 wingbeat inputs.
     rpy_deg : ndarray (n, 3)
         Body roll, pitch, yaw, deg.
     summary : dict
