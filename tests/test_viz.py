@@ -237,3 +237,27 @@ def test_every_row_carries_a_wingbeat_timeline_that_counts_the_reversals_in_pair
     # Robofly starts mid-stroke: every reversal has a wake, and the count steps up at every second one
     assert len(redraws) >= 2
     np.testing.assert_allclose(steps_up, redraws[1::2], atol=1e-9)
+
+
+def test_force_arrows_are_scaled_on_the_median_and_clipped_at_the_reversal_spikes(tmp_path):
+    """The default scale draws the median total force 0.4 wing lengths long (rounded down to 1, 2, 5 steps: so
+    between 0.2 and 0.4 R), and no arrow is longer than ARROW_CLIP wing lengths (clipped in its direction)."""
+    import dataclasses
+
+    from flapsim import scenario
+    from flapsim.hover import sim
+    from flapsim.viz import recorder as rec_mod
+
+    path = tmp_path / "hover.rrd"
+    sc = dataclasses.replace(scenario.load("hover"), seconds=0.3, rrd_every=1)
+    sim.run(sc, rrd=path)
+    temporal, _ = read(path)
+    t, rows = temporal["/world/forces/left/total"]
+    v = np.array([r[0] for r in rows["Arrows3D:vectors"]], dtype=float)
+    L = np.linalg.norm(v, axis=1)
+    R = 0.07  # the robot's wing length, m
+    assert np.max(L) <= rec_mod.ARROW_CLIP * R * (1 + 1e-6)
+    assert 0.2 * R * 0.9 < np.median(L) < 0.4 * R * 1.1, np.median(L)
+    assert np.mean(L > 0.005) > 0.9  # (scaled on the 95th percentile, three quarters were under 3 mm)
+    np.testing.assert_allclose(rec_mod._clipped(np.array([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]]), 1.0),
+                               [[0.6, 0.8, 0.0], [0.3, 0.4, 0.0]])

@@ -53,6 +53,16 @@ COLORS = {
 }
 
 
+#: The longest force arrow drawn, in wing lengths (longer ones are drawn at this length; see force_scale).
+ARROW_CLIP = 1.5
+
+
+def _clipped(v: np.ndarray, longest: float) -> np.ndarray:
+    """Vectors ``v`` (n, 3) with those longer than ``longest`` shortened to it, in their direction."""
+    L = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(L > longest, v * (longest / np.where(L > 0, L, 1.0)), v)
+
+
 def _quat_xyzw(q_wxyz: np.ndarray) -> np.ndarray:
     return q_wxyz[..., [1, 2, 3, 0]]
 
@@ -78,8 +88,10 @@ class RerunRecorder:
     batch : int
         Logged steps per send and flush (>= 1).
     force_scale : float, optional
-        Arrow length per newton, m/N.  Default: chosen from the first batch so
-        that its 95th-percentile total force is drawn 0.6 wing lengths long (1, 2, 5 steps).
+        Arrow length per newton, m/N.  Default: chosen from the first batch so that its median total force is
+        drawn 0.4 wing lengths long (1, 2, 5 steps).  An arrow longer than :data:`ARROW_CLIP` wing lengths (the
+        added-mass spikes at the stroke reversals) is drawn at that length, in its direction; the plots carry
+        the true values.
     extra_views : dict of str to list of str, optional
         Panels for the :meth:`log_scalars` series: title -> the series' names, one unit per panel (the hover
         runner's: position and setpoint, position error, attitude, command).  Default: all of them in one
@@ -205,7 +217,9 @@ class RerunRecorder:
     def _info_text(self) -> str:
         parts = ["```json\n" + json.dumps(self._info, indent=2, default=str) + "\n```"]
         if self.force_scale is not None:
-            parts.append(f"Force arrows: {self.force_scale:g} m per N.")
+            span = max(w.decl.wing.R for w in self.aero.wings)
+            parts.append(f"Force arrows: {self.force_scale:g} m per N, drawn at most {ARROW_CLIP:g} wing lengths "
+                         f"({ARROW_CLIP * span:.3g} m) long (the plots carry the true values).")
         if self._summary:
             parts.append("Summary:\n```json\n" + json.dumps(self._summary, indent=2, default=str) + "\n```")
         return "\n\n".join(parts)
@@ -475,11 +489,12 @@ class RerunRecorder:
         for k, raw in enumerate(self._raw):
             raw["frame"][:n, 5] = self._tips_of(k, n)
         derived = [self._derive(k, n) for k in range(len(self._raw))]
+        span = max(w.decl.wing.R for w in self.aero.wings)
         if self.force_scale is None:
-            # typical, not peak, forces get a visible length: the 95th percentile is drawn 0.6 R long
-            typical = max(float(np.percentile(np.linalg.norm(d["vec"][:, -1], axis=-1), 95)) for d in derived)
-            span = max(w.decl.wing.R for w in self.aero.wings)
-            raw_scale = 0.6 * span / (typical or 1.0)
+            # typical, not peak, forces get a visible length: the median is drawn 0.4 R long.  (Scaled on the
+            # 95th percentile, the robot's arrows were 1.9 mm at the median: its reversal spikes set the scale.)
+            typical = max(float(np.median(np.linalg.norm(d["vec"][:, -1], axis=-1))) for d in derived)
+            raw_scale = 0.4 * span / (typical or 1.0)
             mag = 10 ** math.floor(math.log10(raw_scale))
             self.force_scale = max(v * mag for v in (1, 2, 5) if v * mag <= raw_scale)
             self._log_info()
@@ -494,7 +509,8 @@ class RerunRecorder:
             send(f"plots/{w.name}/wake", idx, rr.Scalars.columns(scalars=wake))
             for c, comp in enumerate(SERIES):
                 send(f"world/forces/{w.name}/{comp}", idx,
-                     rr.Arrows3D.columns(origins=d["org"][:, c], vectors=d["vec"][:, c] * self.force_scale))
+                     rr.Arrows3D.columns(origins=d["org"][:, c],
+                                         vectors=_clipped(d["vec"][:, c] * self.force_scale, ARROW_CLIP * span)))
             tips = raw["frame"][:n, 5]
             send(f"world/tip/{w.name}", idx, rr.Points3D.columns(positions=tips))
             self._tips[w.name].append(tips[self._tip_from:].copy())
