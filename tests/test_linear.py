@@ -233,3 +233,34 @@ def test_a_negative_multiplier_is_folded_to_its_magnitude_and_nothing_else_moves
     np.testing.assert_allclose(F @ V[:, 0], 0.34 * V[:, 0], atol=1e-9)
     same, none = fold_negative(np.diag([0.5, 0.9]))
     assert none == [] and np.array_equal(same, np.diag([0.5, 0.9]))
+
+
+def test_folding_a_negative_multiplier_is_stable_beside_a_defective_eigenvalue_one():
+    """The augmented one-wingbeat map [[Phi, Gamma], [0, I]]: a position that integrates its velocity (a Jordan
+    block at 1) and an input's identity row make eigenvalue 1 defective.  Folding the yaw rate's -0.34 must move
+    only that eigenvalue (a rank-one change) and be stable: maps 1e-9 apart fold to maps about 1e-9 apart, and
+    the logarithm's input column keeps no position entry that the map does not have.  (Rebuilt from its
+    eigendecomposition it was not.)"""
+    from flapsim.hover.linear import fold_negative, logm
+
+    T = 0.0294
+    Phi = np.array([[1.0, T, 0.0, 0.0],   # x integrates vx
+                    [0.0, 0.9, 0.05, 0.0],  # vx
+                    [0.0, 0.1, 0.8, 0.0],   # pitch-like
+                    [0.0, 0.0, 0.0, -0.34]])  # yaw rate: the negative multiplier
+    Gamma = np.array([[0.0], [0.02], [0.01], [0.3]])
+    M = np.eye(5)
+    M[:4, :4], M[:4, 4:] = Phi, Gamma
+    F, folded = fold_negative(M)
+    assert folded == pytest.approx([-0.34])
+    assert np.linalg.matrix_rank(F - M, tol=1e-12) == 1
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(F).real), np.sort(np.abs(np.linalg.eigvals(M).real)),
+                               atol=1e-6)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        dM = np.zeros_like(M)
+        dM[:4] = rng.normal(0.0, 1e-9, (4, 5))
+        F2, _ = fold_negative(M + dM)
+        assert np.max(np.abs(F2 - F)) < 1e-7
+    L = logm(F) / T
+    assert abs(L[0, 4]) < 0.05 * abs(L[1, 4])  # x has no direct input: its B entry stays small against vx's

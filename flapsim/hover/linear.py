@@ -351,13 +351,30 @@ def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
     robot's one-wingbeat map has one (its yaw rate, -0.34 per wingbeat, measured with the reversal placed
     within the step: a yaw-rate deviation is gone within about a wingbeat and comes back reversed).  Folded to its
     magnitude it becomes a subsidence that decays as fast per wingbeat, which is what a controller that
-    acts once per wingbeat or slower sees of it; the rest of the map is unchanged (same eigenvectors)."""
+    acts once per wingbeat or slower sees of it; the rest of the map is unchanged.
+
+    Each one is moved by a rank-one update along its own spectral projector, ``M + (|l| - l) v u^T / (u^T v)``
+    (``v``, ``u``: its right and left eigenvectors), which leaves every other eigenvalue and eigenvector as they
+    are.  (Rebuilding the whole map from its eigendecomposition, as an earlier version did, is not: the
+    augmented map [[Phi, Gamma], [0, I]] has a defective eigenvalue 1 (positions and inputs), its eigenvector
+    matrix is near singular, and a change of 1e-8 in the flights moved the input columns of the model by
+    their own size: seen as MuJoCo 4.1.0 against 4.0.1.)"""
     w, V = np.linalg.eig(M)
     neg = (np.abs(w.imag) <= 1e-12 * np.maximum(1.0, np.abs(w))) & (w.real <= 0.0)
     if not neg.any():
         return M, []
-    w2 = np.where(neg, np.maximum(np.abs(w.real), 1e-12), w)
-    return np.real(V @ np.diag(w2) @ np.linalg.inv(V)), [float(v) for v in w.real[neg]]
+    wl, U = np.linalg.eig(np.asarray(M, dtype=float).T)
+    out = np.array(M, dtype=float)
+    for k in np.flatnonzero(neg):
+        lam = float(w[k].real)
+        v = np.real(V[:, k])
+        j = int(np.argmin(np.abs(wl - w[k])))
+        u = np.real(U[:, j])
+        uv = float(u @ v)
+        if abs(uv) < 1e-9 * np.linalg.norm(u) * np.linalg.norm(v):
+            raise ValueError(f"fold_negative: the multiplier {lam:+.3g} is defective (no spectral projector)")
+        out = out + (max(abs(lam), 1e-12) - lam) * np.outer(v, u) / uv
+    return out, [float(v) for v in w.real[neg]]
 
 
 # ---- LQR -----------------------------------------------------------------------------------------------
