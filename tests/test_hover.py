@@ -247,10 +247,11 @@ def test_open_loop_hover_diverges_in_pitch(flown):
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="from the frozen command the robot swings with its linear model's unstable "
-                   "longitudinal mode at seed 0 (period 0.85 s against 0.81 s, doubling 0.214 s against 0.228 s), "
-                   "but at seeds 1 and 2 it tips over in pitch in one go (log-linear doubling 0.30 and 0.31 s): the "
-                   "frozen command is not on an exact periodic orbit; open in issue 12's shooting trim")
+@pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR the robot does not swing with its "
+                   "linear model's unstable longitudinal mode (period 0.81 s): at seeds 0 and 1 it tips over in pitch "
+                   "in one go (log-linear doubling 0.33 and 0.39 s), at seed 2 it turns away in yaw: the frozen "
+                   "command is not on an exact periodic orbit; open in issue 12's shooting trim (frozen from the "
+                   "orbit start its growth rate is the mode's: tests/test_orbit.py)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(
@@ -383,7 +384,7 @@ def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
 
 def test_the_cascaded_controller_holds_the_robot_behind_its_own_sensors():
     """Behind the robot's sensors (motion capture 30 ms late) the cascaded controller's robot gains hold the
-    hover (measured 3 s: RMS 1.3 cm, rocking 6.7 deg); the idealised vehicles' position damping of 1.5 rocked
+    hover (measured over 6 s: RMS 1.4 cm, rocking 8.0 deg); the idealised vehicles' position damping of 1.5 rocked
     it by 24-32 deg (RMS 4.8 cm)."""
     sc = dataclasses.replace(scenario_mod.load("hover"), controller_kind="cascaded", seconds=3.0)
     s = sim.run(sc).summary

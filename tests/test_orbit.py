@@ -140,7 +140,7 @@ def test_a_robot_run_starts_on_the_orbit_and_says_so():
 def test_the_linear_model_from_the_orbit_agrees_with_the_held_one_on_the_unstable_mode(found):
     """Two identifications of the robot's hover: 32 one-wingbeat flights from held-body releases at the trim
     (what the LQR uses), and 32 from the orbit.  Their unstable longitudinal oscillation doubles within 10 %
-    of each other (measured 0.228 and 0.219 s); the orbit's model is about the orbit's command and pitch."""
+    of each other (measured 0.228 and 0.218 s); the orbit's model is about the orbit's command and pitch."""
     cfg, _, orb = found
     lon = ("x", "z", "vx", "vz", "pitch", "q")
     held, on = sim.linear_for("robot", cfg), sim.linear_for("robot", cfg, about="orbit")
@@ -151,3 +151,17 @@ def test_the_linear_model_from_the_orbit_agrees_with_the_held_one_on_the_unstabl
     assert "about the orbit" in on.report()
     with pytest.raises(ValueError, match="no orbit"):
         sim.linear_for("actuated", cfg, about="orbit")
+
+
+def test_frozen_on_the_orbit_the_robot_diverges_at_the_linear_models_rate():
+    """With the orbit's command frozen from the start (open_loop_after_s = 0), the robot's pitch grows at the rate
+    of its linear model's unstable longitudinal mode: log-linear doubling within 20 % of the mode's (measured 0.210
+    s against 0.228 s).  Its swing is not seen: it tips over within about one period."""
+    import dataclasses
+
+    sc = dataclasses.replace(scenario_mod.load("open_loop"), open_loop_after_s=0.0)
+    g = sim.run(sc).summary["open_loop_growth"]
+    lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(("x", "z", "vx", "vz", "pitch", "q"))
+               if m.kind == "unstable oscillatory")
+    assert g["mode"] == "pitch", g
+    assert g["doubling_s"] == pytest.approx(lin.time_s, rel=0.20), (g, lin)

@@ -363,7 +363,7 @@ class HoverGains:
         (0.4 Hz) and a 0.6 Hz position loop with damping 0.7: behind the robot's own sensors
         (``Sensors.robot``: motion capture 30 ms late) a damping of 1.5 made the velocity loop as fast as the
         attitude loop, and the robot rocked by 24-32 deg (hover RMS 4.8 cm); with these gains it rocks by
-        about 7 deg (hover RMS 1.3 cm).  Without that delay it flew well with either (README)."""
+        7-8 deg (hover RMS 1.3-1.4 cm).  Without that delay it flew well with either (README)."""
         base = {"robot": {"attitude_hz": 2.5, "position_hz": 0.6, "position_damping": 0.7,
                           "position_integral_hz": 0.4}}.get(variant, {})
         return cls(**{**base, **overrides})
