@@ -264,3 +264,20 @@ def test_folding_a_negative_multiplier_is_stable_beside_a_defective_eigenvalue_o
         assert np.max(np.abs(F2 - F)) < 1e-7
     L = logm(F) / T
     assert abs(L[0, 4]) < 0.05 * abs(L[1, 4])  # x has no direct input: its B entry stays small against vx's
+
+
+def test_fold_negative_handles_a_repeated_multiplier_and_refuses_a_defective_one():
+    """Two equal negative multipliers (diagonalisable) fold together to their magnitude; a Jordan block at a
+    negative multiplier has no spectral projector of full rank and is refused with a named error, not folded
+    into a wrong map."""
+    from flapsim.hover.linear import fold_negative
+
+    rng = np.random.default_rng(11)
+    V = rng.normal(size=(4, 4))
+    M = V @ np.diag([-0.3, -0.3, 0.5, 0.9]) @ np.linalg.inv(V)
+    F, folded = fold_negative(M)
+    assert folded == pytest.approx([-0.3, -0.3])
+    np.testing.assert_allclose(np.sort(np.linalg.eigvals(F).real), [0.3, 0.3, 0.5, 0.9], atol=1e-8)
+    J = np.array([[-0.3, 1.0, 0.0, 0.0], [0.0, -0.3, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.9]])
+    with pytest.raises(ValueError, match="fold_negative"):
+        fold_negative(V @ J @ np.linalg.inv(V))

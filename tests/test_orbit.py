@@ -165,3 +165,17 @@ def test_frozen_on_the_orbit_the_robot_diverges_at_the_linear_models_rate():
                if m.kind == "unstable oscillatory")
     assert g["mode"] == "pitch", g
     assert g["doubling_s"] == pytest.approx(lin.time_s, rel=0.20), (g, lin)
+
+
+def test_find_refuses_a_flight_that_did_not_hover_and_a_corrupt_cache_file_is_ignored(found, tmp_path, monkeypatch):
+    """Without feedback the settling flight leaves its setpoint: find() says so instead of keeping a state that
+    is not on the hover motion.  A truncated orbit file in the cache is ignored (computed again), not a crash."""
+    from flapsim.hover.control import OpenLoop
+
+    cfg, tr, orb = found
+    with pytest.raises(ValueError, match="from its setpoint"):
+        orbit.find(Hummingbird("robot", config=cfg), tr, OpenLoop(), seconds=1.0)
+    monkeypatch.setenv("FLAPSIM_CACHE_DIR", str(tmp_path))
+    f = trim_cache.store_orbit("k" * 64, orb)
+    f.write_bytes(f.read_bytes()[:1000])
+    assert trim_cache.load_orbit("k" * 64, type(orb.command)) is None

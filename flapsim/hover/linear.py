@@ -363,17 +363,33 @@ def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
     neg = (np.abs(w.imag) <= 1e-12 * np.maximum(1.0, np.abs(w))) & (w.real <= 0.0)
     if not neg.any():
         return M, []
-    wl, U = np.linalg.eig(np.asarray(M, dtype=float).T)
-    out = np.array(M, dtype=float)
+    M = np.asarray(M, dtype=float)
+    wl, U = np.linalg.eig(M.T)
+    out = M.copy()
+    done = np.zeros(len(w), dtype=bool)
+    taken = np.zeros(len(wl), dtype=bool)
+    scale = max(1.0, float(np.max(np.abs(w))))
     for k in np.flatnonzero(neg):
+        if done[k]:
+            continue
         lam = float(w[k].real)
-        v = np.real(V[:, k])
-        j = int(np.argmin(np.abs(wl - w[k])))
-        u = np.real(U[:, j])
-        uv = float(u @ v)
-        if abs(uv) < 1e-9 * np.linalg.norm(u) * np.linalg.norm(v):
+        # the cluster of (numerically) equal negative multipliers and as many left eigenvectors nearest them
+        idx = np.flatnonzero(neg & ~done & (np.abs(w - w[k]) <= 1e-8 * scale))
+        order = [j for j in np.argsort(np.abs(wl - w[k])) if not taken[j]][:len(idx)]
+        Vc, Uc = np.real(V[:, idx]), np.real(U[:, order])
+        G = Uc.T @ Vc
+        if np.linalg.cond(G) > 1e8:
             raise ValueError(f"fold_negative: the multiplier {lam:+.3g} is defective (no spectral projector)")
-        out = out + (max(abs(lam), 1e-12) - lam) * np.outer(v, u) / uv
+        out = out + (max(abs(lam), 1e-12) - lam) * (Vc @ np.linalg.solve(G, Uc.T))
+        done[idx] = True
+        taken[order] = True
+    # the folded map must have no real multiplier <= 0 left and keep every other one
+    w2 = np.linalg.eigvals(out)
+    left = (np.abs(w2.imag) <= 1e-12 * np.maximum(1.0, np.abs(w2))) & (w2.real <= 0.0)
+    want = np.where(neg, np.abs(w.real), w)
+    if left.any() or not np.allclose(np.sort_complex(w2), np.sort_complex(want), atol=1e-6 * scale):
+        raise ValueError("fold_negative: the fold did not keep the other multipliers (a defective or clustered "
+                         "negative multiplier)")
     return out, [float(v) for v in w.real[neg]]
 
 

@@ -29,7 +29,10 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["Orbit", "find", "start", "PARTS"]
+__all__ = ["Orbit", "find", "start", "PARTS", "SETTLED_M", "SETTLED_M_S"]
+
+#: The settling flight must end this close to its setpoint (m) and this slow (m/s), or find() refuses it.
+SETTLED_M, SETTLED_M_S = 0.05, 0.10
 
 #: The parts of the MjData an orbit keeps (besides the native plugin state): everything integration reads.
 PARTS = {"time": mujoco.mjtState.mjSTATE_TIME, "qpos": mujoco.mjtState.mjSTATE_QPOS,
@@ -133,7 +136,17 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
         mujoco.mj_getState(m, d, arr, bit)
         parts[name] = arr
     na = vehicle.native
-    return Orbit(parts=parts, plugin=na.state(d).copy(), wings=na.wing_slice(), command=cmd,
+    plugin = na.state(d).copy()  # (taken right after a step: no loads pending for a state that start() will move)
+    # the check after the snapshot: its mj_forward marks the next step's loads as computed
+    mujoco.mj_forward(m, d)
+    mujoco.mj_subtreeVel(m, d)
+    off = float(np.linalg.norm(d.subtree_com[vehicle.torso] - np.asarray(sp.position)))
+    speed = float(np.linalg.norm(d.subtree_linvel[vehicle.torso]))
+    if off > SETTLED_M or speed > SETTLED_M_S:  # not a hover to start from
+        raise ValueError(f"orbit.find: after {seconds:g} s the robot is {100 * off:.1f} cm from its setpoint at "
+                         f"{100 * speed:.1f} cm/s (at most {100 * SETTLED_M:g} cm and {100 * SETTLED_M_S:g} cm/s "
+                         "for a state on its hover motion)")
+    return Orbit(parts=parts, plugin=plugin, wings=na.wing_slice(), command=cmd,
                  t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
 
 
@@ -190,6 +203,7 @@ def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0
     if vehicle.native is not None:
         na, data = vehicle.native, d
         na.command(data, cmd, t0=orbit.t0)
+        na.wind(data)  # still air first: the orbit's own header is the settling flight's (found in still air)
         vehicle._native_wind()
         vehicle.pattern.on_command = lambda cmd: na.command(data, cmd)
     mujoco.mj_forward(m, d)

@@ -89,7 +89,13 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
     from . import orbit, trim_cache
     from .linear import LQRHover, LQRWeights
 
+    from ..coupling import native
+
     key = (variant, config, randomize)
+    if key not in _ORBITS and not native.available():  # the orbit is the native engine's state
+        if progress:
+            progress("orbit: the native engine is not available here; the run starts from the held-body release")
+        _ORBITS[key] = None
     if key not in _ORBITS:
         vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
         tr = trim_for(variant, config, progress, randomize=randomize)
@@ -99,8 +105,13 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
                                                    "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()})
         orb = trim_cache.load_orbit(k, vehicle.command_type)
         if orb is None:
-            orb = orbit.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
-            trim_cache.store_orbit(k, orb)
+            try:
+                orb = orbit.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
+            except ValueError as e:  # the settling flight did not hover: start from the held body instead
+                print(f"flapsim: {e}; this robot starts from the held-body release", file=sys.stderr)
+                orb = None
+            if orb is not None:
+                trim_cache.store_orbit(k, orb)
         elif progress:
             progress(f"orbit: from the cache ({trim_cache.cache_dir()})")
         _ORBITS[key] = orb

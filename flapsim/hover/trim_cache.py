@@ -43,6 +43,7 @@ def key(model: mujoco.MjModel, config, settings: dict) -> str:
     h.update(repr(config).encode())
     h.update(json.dumps(settings, sort_keys=True).encode())
     h.update(__version__.encode())
+    h.update(f"mujoco {mujoco.__version__}".encode())  # (a trim or orbit is the physics of one MuJoCo version)
     h.update(_source_digest().encode())  # a change of flapsim's code (same version) is a new key
     return h.hexdigest()
 
@@ -144,7 +145,8 @@ def load_orbit(k: str, command_type):
     if d is None:
         return None
     try:
-        with np.load(d / f"orbit-{k[:32]}.npz", allow_pickle=False) as z:
+        with open(d / f"orbit-{k[:32]}.npz", "rb") as fh, np.load(fh, allow_pickle=False) as z:  # (fh: closed
+            # even when a truncated file makes np.load fail)
             if str(z["key"]) != k or str(z["command_type"]) != command_type.__name__:
                 return None
             names = [str(n) for n in z["command_names"]]
@@ -153,7 +155,7 @@ def load_orbit(k: str, command_type):
             return Orbit(parts={n: z["part_" + n].copy() for n in PARTS}, plugin=z["plugin"].copy(),
                          wings=slice(int(w[0]), int(w[1])), command=cmd, t0=float(z["t0"]),
                          body_pitch=float(z["body_pitch"]), seconds=float(z["seconds"]))
-    except (OSError, ValueError, KeyError, TypeError):
+    except Exception:  # unreadable, truncated (zipfile.BadZipFile, EOFError), another layout: computed again
         return None
 
 
@@ -175,4 +177,8 @@ def store_orbit(k: str, orbit) -> Path | None:
         os.replace(tmp, f)
         return f
     except OSError:
+        try:
+            tmp.unlink()
+        except (OSError, UnboundLocalError):
+            pass
         return None

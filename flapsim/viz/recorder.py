@@ -493,7 +493,9 @@ class RerunRecorder:
         if self.force_scale is None:
             # typical, not peak, forces get a visible length: the median is drawn 0.4 R long.  (Scaled on the
             # 95th percentile, the robot's arrows were 1.9 mm at the median: its reversal spikes set the scale.)
-            typical = max(float(np.median(np.linalg.norm(d["vec"][:, -1], axis=-1))) for d in derived)
+            # (at least a tenth of the 95th percentile: a start from rest has a median near zero)
+            typical = max(max(float(np.median(L)), 0.1 * float(np.percentile(L, 95)))
+                          for L in (np.linalg.norm(d["vec"][:, -1], axis=-1) for d in derived))
             raw_scale = 0.4 * span / (typical or 1.0)
             mag = 10 ** math.floor(math.log10(raw_scale))
             self.force_scale = max(v * mag for v in (1, 2, 5) if v * mag <= raw_scale)
