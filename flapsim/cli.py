@@ -385,9 +385,16 @@ def cmd_hover(args) -> int:
     tr = s["trim"]
     print(f"{sc.name}: {sc.description} [controller: {s['controller']}]")
     unit = "V" if sc.variant == "robot" else "rad"  # the robot's commands are voltages
-    print(f"trim: amplitude {tr['amplitude']:.4f} {unit}, bias {tr['bias']:+.4f} {unit}, body pitch "
+    print(f"held-body trim: amplitude {tr['amplitude']:.4f} {unit}, bias {tr['bias']:+.4f} {unit}, body pitch "
           f"{tr['body_pitch_deg']:+.2f} deg at {tr['frequency']:g} Hz; residual force "
           f"{max(abs(v) for v in tr['residual_force_N']):.1e} N, moment {max(abs(v) for v in tr['residual_moment_Nm']):.1e} N m")
+    st = s.get("start", {})
+    if st.get("from") == "orbit":
+        print(f"start: on its free hover motion after {st['settled_s']:g} s of closed-loop flight (amplitude "
+              f"{st['amplitude']:.4f} {unit}, bias {st['bias']:+.4f} {unit}, body pitch {st['body_pitch_deg']:+.2f} deg: "
+              "the controller regulates about these, not the held-body trim above)")
+    elif st:
+        print(f"start: released after {st.get('hold_beats')} wingbeats with the body held at the trim")
     if s["position_rms_m"] is None:
         print(f"after {s['settle_after_s']:g} s: nothing to measure, the run ended at {s['sim_s']:g} s "
               f"(fly longer than the scenario's settle_after_s for the position and tilt figures)")
