@@ -136,7 +136,7 @@ def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
         trims[seed] = dataclasses.replace(base, command=base.command.changed(bias=0.1 * (seed + 1)))
         return trims[seed]
 
-    env = fenv.hover_env(seed=3, options=fenv.TaskOptions(randomize_robots=2, **{
+    env = fenv.hover_env(seed=3, options=fenv.TaskOptions(randomize_robots=2, start_on_orbit=False, **{
         k: 0.0 for k in ("start_position_m", "start_angle_deg", "start_velocity")}), time_limit=0.05)
     env.task._trim_of = trim_of
     seen = {}
@@ -154,3 +154,31 @@ def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
     assert set(seen) == {0, 1}
     with pytest.raises(ValueError, match="no build-to-build spread"):
         fenv.HoverTask(env.task.nominal_trim, variant="actuated", options=fenv.TaskOptions(randomize_robots=2))
+
+
+def test_the_robot_task_starts_on_its_orbit_at_t_0():
+    """An episode of the robot starts on its free hover motion moved to t = 0: after one control step it is where a
+    Hummingbird started on the same (shifted) orbit and flown with the same command is (within 20 um and 1e-3 in
+    the attitude's quaternion), and the trim action is the orbit's command."""
+    from flapsim.aero import AeroConfig
+    from flapsim.hover import orbit, sim
+    from flapsim.hover.vehicle import Hummingbird
+
+    env = fenv.hover_env(seed=0, options=FIXED, time_limit=0.2)
+    ts = env.reset()
+    task = env.task
+    assert task.orbit is not None and env.physics.data.time == 0.0
+    orb = sim.orbit_for("robot", AeroConfig())
+    np.testing.assert_array_equal(task.trim_action, orb.command.as_tuple())
+    ts = env.step(task.trim_action)
+    v = Hummingbird("robot", engine="python")
+    orbit.start(v, orbit.shifted(orb, -orb.time, v.aero._arena.layout), position=task.options.setpoint)
+    n = round(env.control_timestep() / v.model.opt.timestep)
+    for _ in range(n):
+        v.step()
+    # (not to round-off: dm_control's step differs from a plain mj_step loop; from the held-body release the
+    # body would be pitched by the trim's -6.2 deg, 0.05 in the quaternion)
+    np.testing.assert_allclose(env.physics.data.qpos[:3], v.data.qpos[:3], atol=2e-5)
+    np.testing.assert_allclose(env.physics.data.qpos[3:7], v.data.qpos[3:7], atol=1e-3)
+    with pytest.raises(ValueError, match="start_on_orbit"):
+        fenv.TaskOptions(start_on_orbit=1)

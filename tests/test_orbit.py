@@ -179,3 +179,31 @@ def test_find_refuses_a_flight_that_did_not_hover_and_a_corrupt_cache_file_is_ig
     f = trim_cache.store_orbit("k" * 64, orb)
     f.write_bytes(f.read_bytes()[:1000])
     assert trim_cache.load_orbit("k" * 64, type(orb.command)) is None
+
+
+def test_a_shifted_orbit_flies_the_same_motion_from_another_clock(found):
+    """shifted() moves every absolute time the state holds (the MjData's, the waveform's origin, the last step's,
+    each wing's last step and reversal): started at t = 0 instead of 3.2 s, the robot flies the same motion (to
+    the round-off of times of another size), on either engine."""
+    cfg, _, orb = found
+    v0 = Hummingbird("robot", config=cfg)
+    orbit.start(v0, orb)
+    A = _fly(v0, 3)
+    for engine in ("native", "python"):
+        v = Hummingbird("robot", config=cfg, engine=engine)
+        moved = orbit.shifted(orb, -orb.time, v.aero._arena.layout)
+        orbit.start(v, moved)
+        assert v.data.time == 0.0
+        B = _fly(v, 3)
+        np.testing.assert_allclose(B, A, atol=1e-9, err_msg=engine)
+    with pytest.raises(AssertionError):  # (the wings' times matter: the MjData's time alone shifted is another motion)
+        v = Hummingbird("robot", config=cfg)
+        bad = dataclasses_replace(orb, parts={**orb.parts, "time": orb.parts["time"] * 0.0})
+        orbit.start(v, bad)
+        np.testing.assert_allclose(_fly(v, 3), A, atol=1e-9)
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+
+    return dataclasses.replace(obj, **kw)

@@ -25,8 +25,10 @@ Three lines::
   ``start_angle_deg`` (roll, pitch, yaw about the trim attitude) and
   ``start_velocity``, wings on the pattern at the trim command, flapped for
   ``hold_beats`` wingbeats with the body held so that the wake is periodic, then
-  released (the robot too: unlike ``flapsim hover``, the task does not start
-  on the robot's orbit); optional steady wind, uniform in direction in the horizontal plane, of speed
+  released (the idealised variants); the robot starts on its free hover motion
+  instead (``start_on_orbit``, default: :mod:`flapsim.hover.orbit`, moved to
+  t = 0, with the same offsets; its trim action is the orbit's command);
+  optional steady wind, uniform in direction in the horizontal plane, of speed
   up to ``max_wind`` m/s (drawn per episode).
 * **Randomised robots** (``randomize_robots = N``): each episode flies one of N
   robots drawn from the build-to-build spread
@@ -61,8 +63,8 @@ from ..aero import AeroConfig
 from ..coupling import DmControlHook
 from ..paths import model_path
 from .drive import VoltageDrive
-from .vehicle import (KEYFRAME, SERVO_VARIANTS, TORSO, VARIANTS, drive, flap_held, place_wings, randomize_robot,
-                      release, servos_for)
+from .vehicle import (KEYFRAME, SERVO_VARIANTS, TORSO, VARIANTS, Hummingbird, drive, flap_held, place_wings,
+                      randomize_robot, release, servos_for)
 from .wingbeat import LIMITS, ModulatedWingbeat
 
 __all__ = ["HoverTask", "TaskOptions", "hover_env", "ACTION_NAMES"]
@@ -97,6 +99,10 @@ class TaskOptions:
     randomize_robots : int
         0 (default): the nominal robot.  N > 0: each episode flies one of N robots drawn from the build-to-build
         spread (seeds 0 to N-1; the robot variant only), each from its own trim.
+    start_on_orbit : bool
+        The robot (default True): each episode starts on the robot's free hover motion
+        (:mod:`flapsim.hover.orbit`, moved to t = 0, then offset as above), not from the held-body release;
+        ``hold_beats`` then does not apply.  The idealised variants always start from the held-body release.
     """
 
     setpoint: tuple = (0.0, 0.0, 0.3)
@@ -112,12 +118,17 @@ class TaskOptions:
     floor_margin: float = 0.03
     hold_beats: int = 6
     randomize_robots: int = 0
+    start_on_orbit: bool = True
 
     def __post_init__(self) -> None:
         if len(self.setpoint) != 3 or not all(math.isfinite(float(v)) for v in self.setpoint):
             raise ValueError(f"TaskOptions.setpoint must be three finite numbers (m), got {self.setpoint!r}")
         for f in dataclasses.fields(self):
             if f.name == "setpoint":
+                continue
+            if f.name == "start_on_orbit":
+                if not isinstance(self.start_on_orbit, bool):
+                    raise ValueError(f"TaskOptions.start_on_orbit must be True or False, got {self.start_on_orbit!r}")
                 continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -185,10 +196,16 @@ class HoverTask(composer.Task):
 
                 return trim_for("robot", _cfg, randomize=seed)
         self._trim_of = trim_of
+        self._orbit_of = lambda seed, _cfg=config or AeroConfig(): __import__(
+            "flapsim.hover.sim", fromlist=["orbit_for"]).orbit_for("robot", _cfg, randomize=seed)
+        self.orbit = None  # the episode's start on the orbit (moved to t = 0), or None (held-body release)
         self._nominal = None  # (model address, the nominal values randomize_robot changes)
         self.variant = variant
         self._root = _Scene(str(model_path(VARIANTS[variant])))
-        self._hook = DmControlHook(config=config, wind=lambda t: self._wind)
+        hook_cfg = config or AeroConfig()
+        if hook_cfg.shedding_buffer == AeroConfig.shedding_buffer:  # the vehicle's own (its orbit's state layout)
+            hook_cfg = dataclasses.replace(hook_cfg, shedding_buffer=Hummingbird.SHEDDING_BUFFER)
+        self._hook = DmControlHook(config=hook_cfg, wind=lambda t: self._wind)
         self._wind = np.zeros(3)
         self._model_address = None
         self.command_type = type(trim.command)
@@ -270,13 +287,32 @@ class HoverTask(composer.Task):
         mujoco.mj_resetDataKeyframe(m, d, m.key(KEYFRAME).id)
         u = lambda scale, k=3: random_state.uniform(-scale, scale, k) if scale > 0 else np.zeros(k)  # noqa: E731
         pos = self._setpoint + u(o.start_position_m)
-        rpy = np.radians(u(o.start_angle_deg)) + np.array([0.0, tr.body_pitch, 0.0])
+        ang = np.radians(u(o.start_angle_deg))
+        rpy = ang + np.array([0.0, tr.body_pitch, 0.0])
         vel = u(o.start_velocity)
         if o.max_wind > 0:
             speed, heading = random_state.uniform(0.0, o.max_wind), random_state.uniform(0.0, 2 * math.pi)
             self._wind = np.array([speed * math.cos(heading), speed * math.sin(heading), 0.0])
         else:
             self._wind = np.zeros(3)
+        self.orbit = None
+        orb = self._orbit_of(self.robot) if (o.start_on_orbit and not self._servo_driven) else None
+        if orb is not None:  # the robot's free hover motion, moved to the episode's t = 0
+            from . import orbit as orbit_mod
+            from .sim import on_orbit
+
+            orbit_mod.set_state(m, d, orb)
+            self._hook.initialize_episode(physics, random_state)  # (binds the aerodynamics to this model)
+            orb = orbit_mod.shifted(orb, -orb.time, self._hook.aero._arena.layout)
+            orbit_mod.set_state(m, d, orb)
+            self._hook.aero.restore(orb.plugin[orb.wings], t_prev=orb.t_prev)
+            orbit_mod.place(d, position=pos, rpy=tuple(ang), velocity=vel)
+            self.orbit, self.trim = orb, on_orbit(tr, orb)
+            self.trim_action = np.array(orb.command.as_tuple())
+            self.pattern.reset(orb.command, t0=orb.t0)
+            mujoco.mj_forward(m, d)
+            self._previous = self.trim_action.copy()
+            return
         d.qpos[:3], d.qpos[3:7] = pos, _rpy_quat(rpy)
         # the hold runs at negative time, so that the episode (and composer's time limit) starts at t = 0
         n_hold = int(round(o.hold_beats / tr.command.frequency / m.opt.timestep))

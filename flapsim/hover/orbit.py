@@ -29,7 +29,7 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["Orbit", "find", "start", "PARTS", "SETTLED_M", "SETTLED_M_S"]
+__all__ = ["Orbit", "find", "start", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S"]
 
 #: The settling flight must end this close to its setpoint (m) and this slow (m/s), or find() refuses it.
 SETTLED_M, SETTLED_M_S = 0.05, 0.10
@@ -150,6 +150,65 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
                  t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
 
 
+def shifted(orbit: Orbit, dt: float, layout) -> Orbit:
+    """``orbit`` moved ``dt`` seconds along the clock: the MjData's time, the waveform's origin, the last step's
+    time and each wing's absolute times (its last step and last reversal: everything else the wings keep is
+    relative) all shifted, so that the same motion flies from another start time (a dm_control episode's t = 0).
+    ``layout``: the wings' arena layout (``Aerodynamics._arena.layout``: the Python engine's and the native
+    engine's are the same)."""
+    from ..aero.model import _SCALARS
+    from ..coupling.fastpath import _NH, _SC
+    from ..coupling.native import S
+
+    plugin = orbit.plugin.copy()
+    for L in np.asarray(layout):
+        base = orbit.wings.start + int(L[_NH + _SC])
+        for name in ("time", "t_reversal"):
+            plugin[base + _SCALARS.index(name)] += dt
+    for name in ("t_prev", "t0"):
+        plugin[S[name]] += dt
+    parts = {**orbit.parts, "time": orbit.parts["time"] + dt}
+    return dataclasses.replace(orbit, parts=parts, plugin=plugin, t0=orbit.t0 + dt)
+
+
+def set_state(m, d, orbit: Orbit) -> None:
+    """Reset ``d`` and put the orbit's MjData parts (not the wings' state: see :func:`start`) into it."""
+    mujoco.mj_resetData(m, d)
+    for name, bit in PARTS.items():
+        arr = orbit.parts[name]
+        if arr.size != mujoco.mj_stateSize(m, bit):
+            raise ValueError(f"orbit.start: the orbit's {name} has {arr.size} values, this model {mujoco.mj_stateSize(m, bit)}"
+                             ": an orbit of another model")
+        mujoco.mj_setState(m, d, arr, bit)
+
+
+def place(d, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+          angular_velocity=(0.0, 0.0, 0.0)) -> None:
+    """Move the floating body of ``d`` (its free joint first in qpos/qvel) rigidly, with everything on it: the
+    torso frame to ``position`` (m), the attitude turned about the vertical to the heading ``rpy[2]`` and then by
+    ``rpy[0]``, ``rpy[1]`` (roll, pitch, body axes); ``velocity`` (m/s, world) and ``angular_velocity`` (rad/s,
+    body axes) added.  The wings' joints are relative and the angular velocity is in body axes: only the linear
+    velocity and the free joint's warm-start acceleration turn with it."""
+    q = d.qpos[3:7].copy()
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    yaw_now = math.atan2(R[3], R[0])
+    q_yaw, q_rp, q_new = np.zeros(4), np.zeros(4), np.zeros(4)
+    mujoco.mju_axisAngle2Quat(q_yaw, np.array([0.0, 0.0, 1.0]), float(rpy[2]) - yaw_now)
+    mujoco.mju_euler2Quat(q_rp, np.array([float(rpy[0]), float(rpy[1]), 0.0]), "XYZ")
+    mujoco.mju_mulQuat(q_new, q_yaw, q)
+    mujoco.mju_mulQuat(q_new, q_new.copy(), q_rp)
+    q_new /= np.linalg.norm(q_new)
+    R_new = np.zeros(9)
+    mujoco.mju_quat2Mat(R_new, q_new)
+    turn = R_new.reshape(3, 3) @ R.reshape(3, 3).T
+    d.qpos[:3] = np.asarray(position, dtype=float)
+    d.qpos[3:7] = q_new
+    d.qvel[:3] = turn @ d.qvel[:3] + np.asarray(velocity, dtype=float)
+    d.qvel[3:6] += np.asarray(angular_velocity, dtype=float)
+    d.qacc_warmstart[:3] = turn @ d.qacc_warmstart[:3]
+
+
 def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
           angular_velocity=(0.0, 0.0, 0.0), command=None) -> None:
     """Put ``vehicle`` (the robot; either engine) on ``orbit``: its torso frame at ``position`` (m), its
@@ -162,13 +221,7 @@ def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0
     if vehicle.command_type is not VoltageCommand:
         raise ValueError(f"orbit.start: the {vehicle.variant} variant has no orbit (the robot only)")
     m, d = vehicle.model, vehicle.data
-    mujoco.mj_resetData(m, d)
-    for name, bit in PARTS.items():
-        arr = orbit.parts[name]
-        if arr.size != mujoco.mj_stateSize(m, bit):
-            raise ValueError(f"orbit.start: the orbit's {name} has {arr.size} values, this model {mujoco.mj_stateSize(m, bit)}"
-                             ": an orbit of another model")
-        mujoco.mj_setState(m, d, arr, bit)
+    set_state(m, d, orbit)
     if vehicle.native is not None:
         st = vehicle.native.state(d)
         if st.size != orbit.plugin.size:
@@ -176,27 +229,7 @@ def start(vehicle, orbit: Orbit, *, position=(0.0, 0.0, 0.3), rpy=(0.0, 0.0, 0.0
         st[:] = orbit.plugin
     else:
         vehicle.aero.restore(orbit.plugin[orbit.wings], t_prev=orbit.t_prev)
-    # the rigid motion: the whole vehicle turned (R_new = Rz(yaw - yaw_orbit) R_orbit R_xy(roll, pitch)) and
-    # moved (torso to position); the wings' joints are relative and the angular velocity is in body axes: only
-    # the linear velocity (and the free joint's warm-start acceleration) turn with it
-    q = d.qpos[3:7].copy()
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, q)
-    yaw_orbit = math.atan2(R[3], R[0])
-    q_yaw, q_rp, q_new = np.zeros(4), np.zeros(4), np.zeros(4)
-    mujoco.mju_axisAngle2Quat(q_yaw, np.array([0.0, 0.0, 1.0]), float(rpy[2]) - yaw_orbit)
-    mujoco.mju_euler2Quat(q_rp, np.array([float(rpy[0]), float(rpy[1]), 0.0]), "XYZ")
-    mujoco.mju_mulQuat(q_new, q_yaw, q)
-    mujoco.mju_mulQuat(q_new, q_new.copy(), q_rp)
-    q_new /= np.linalg.norm(q_new)
-    R_new = np.zeros(9)
-    mujoco.mju_quat2Mat(R_new, q_new)
-    turn = R_new.reshape(3, 3) @ R.reshape(3, 3).T
-    d.qpos[:3] = np.asarray(position, dtype=float)
-    d.qpos[3:7] = q_new
-    d.qvel[:3] = turn @ d.qvel[:3] + np.asarray(velocity, dtype=float)
-    d.qvel[3:6] += np.asarray(angular_velocity, dtype=float)
-    d.qacc_warmstart[:3] = turn @ d.qacc_warmstart[:3]  # (the free joint's linear part is in world axes too)
+    place(d, position=position, rpy=rpy, velocity=velocity, angular_velocity=angular_velocity)
     cmd = orbit.command if command is None else command
     vehicle.pattern = VoltageDrive(cmd, t0=orbit.t0)
     vehicle.pattern.clock(d.time)
