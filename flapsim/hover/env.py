@@ -196,8 +196,11 @@ class HoverTask(composer.Task):
 
                 return trim_for("robot", _cfg, randomize=seed)
         self._trim_of = trim_of
-        self._orbit_of = lambda seed, _cfg=config or AeroConfig(): __import__(
-            "flapsim.hover.sim", fromlist=["orbit_for"]).orbit_for("robot", _cfg, randomize=seed)
+        def orbit_of(seed, _cfg=config or AeroConfig()):
+            from .sim import orbit_for
+
+            return orbit_for("robot", _cfg, randomize=seed)
+        self._orbit_of = orbit_of
         self.orbit = None  # the episode's start on the orbit (moved to t = 0), or None (held-body release)
         self._nominal = None  # (model address, the nominal values randomize_robot changes)
         self.variant = variant
@@ -299,7 +302,6 @@ class HoverTask(composer.Task):
         orb = self._orbit_of(self.robot) if (o.start_on_orbit and not self._servo_driven) else None
         if orb is not None:  # the robot's free hover motion, moved to the episode's t = 0
             from . import orbit as orbit_mod
-            from .sim import on_orbit
 
             orbit_mod.set_state(m, d, orb)
             self._hook.initialize_episode(physics, random_state)  # (binds the aerodynamics to this model)
@@ -307,7 +309,7 @@ class HoverTask(composer.Task):
             orbit_mod.set_state(m, d, orb)
             self._hook.aero.restore(orb.plugin[orb.wings], t_prev=orb.t_prev)
             orbit_mod.place(d, position=pos, rpy=tuple(ang), velocity=vel)
-            self.orbit, self.trim = orb, on_orbit(tr, orb)
+            self.orbit, self.trim = orb, orbit_mod.on_orbit(tr, orb)
             self.trim_action = np.array(orb.command.as_tuple())
             self.pattern.reset(orb.command, t0=orb.t0)
             mujoco.mj_forward(m, d)

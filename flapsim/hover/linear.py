@@ -295,7 +295,9 @@ def linearise(vehicle: Hummingbird, trim: Trim, *, beats: int = 1, settle: int =
     if beats < 1 or settle < 0:
         raise ValueError(f"beats must be >= 1 and settle >= 0, got {beats}, {settle}")
     if orbit is not None:
-        trim = dataclasses.replace(trim, command=orbit.command, body_pitch=orbit.body_pitch)
+        from .orbit import on_orbit
+
+        trim = on_orbit(trim, orbit)
     ctype = type(trim.command)
     inputs, units, input_steps = tuple(ctype.LIMITS), ctype.UNITS, ctype.FD_STEPS
     n, k = len(STATES), len(inputs)

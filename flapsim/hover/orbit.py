@@ -29,7 +29,7 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["Orbit", "find", "start", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S"]
+__all__ = ["Orbit", "find", "start", "on_orbit", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S"]
 
 #: The settling flight must end this close to its setpoint (m) and this slow (m/s), or find() refuses it.
 SETTLED_M, SETTLED_M_S = 0.05, 0.10
@@ -87,6 +87,7 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
     sensors for ``seconds`` from the held-body release at ``trim``, and keep its state at the next reversal."""
     from .control import Sensors, Setpoint
     from .drive import VoltageCommand
+    from .wingbeat import update_schedule
 
     if vehicle.native is None or vehicle.command_type is not VoltageCommand:
         raise ValueError("orbit.find needs the robot on the native engine")
@@ -101,9 +102,8 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
     vehicle.hold(6, f)
     vehicle.release()
     sensors = Sensors.ideal()
-    per_beat = max(1, int(round(controller.rate_hz / f)))
     n = int(round(seconds / h))
-    next_tick = (math.floor(vehicle.pattern.phase * per_beat - 0.5) + 1.5) / per_beat
+    per_beat, next_tick = update_schedule(controller.rate_hz, f, vehicle.pattern.phase)  # (as sim.run's)
     cmd = trim.command
     pitches = []
     if progress:
@@ -148,6 +148,12 @@ def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0,
                          "for a state on its hover motion)")
     return Orbit(parts=parts, plugin=plugin, wings=na.wing_slice(), command=cmd,
                  t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
+
+
+def on_orbit(trim, orbit: Orbit):
+    """``trim`` with the orbit's command and body pitch: the reference a controller flying from ``orbit``
+    regulates about, and a linear model identified from it is about (the control derivatives stay the trim's)."""
+    return dataclasses.replace(trim, command=orbit.command, body_pitch=orbit.body_pitch)
 
 
 def shifted(orbit: Orbit, dt: float, layout) -> Orbit:

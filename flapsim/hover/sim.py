@@ -15,6 +15,8 @@ from . import trim as trim_mod
 from .control import CascadedHover, HoverGains, OpenLoop, Sensors, Setpoint
 from .drive import SUPPLY_V, VoltageCommand
 from .vehicle import Hummingbird
+from .wingbeat import update_schedule
+from . import orbit as orbit_mod
 
 __all__ = ["HoverResult", "run", "trim_for", "orbit_for"]
 
@@ -73,7 +75,7 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1, 
             settings["orbit"] = hashlib.sha256(orb.plugin.tobytes() + orb.parts["qpos"].tobytes()
                                                + orb.parts["qvel"].tobytes()).hexdigest()
         k = trim_cache.key(vehicle.model, config, settings)
-        lm = trim_cache.load_linear(k, on_orbit(tr, orb) if orb is not None else tr)
+        lm = trim_cache.load_linear(k, orbit_mod.on_orbit(tr, orb) if orb is not None else tr)
         if lm is None:
             lm = linear.linearise(vehicle, tr, beats=beats, progress=progress, orbit=orb)
             trim_cache.store_linear(k, lm)
@@ -86,7 +88,7 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1, 
 def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
     """The state on the free robot's hover motion that its runs start from (:mod:`flapsim.hover.orbit`), of
     the robot drawn from seed ``randomize`` if given; found once per process and kept in the trim cache."""
-    from . import orbit, trim_cache
+    from . import trim_cache
     from .linear import LQRHover, LQRWeights
 
     from ..coupling import native
@@ -106,7 +108,7 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
         orb = trim_cache.load_orbit(k, vehicle.command_type)
         if orb is None:
             try:
-                orb = orbit.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
+                orb = orbit_mod.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
             except ValueError as e:  # the settling flight did not hover: start from the held body instead
                 print(f"flapsim: {e}; this robot starts from the held-body release", file=sys.stderr)
                 orb = None
@@ -116,12 +118,6 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
             progress(f"orbit: from the cache ({trim_cache.cache_dir()})")
         _ORBITS[key] = orb
     return _ORBITS[key]
-
-
-def on_orbit(trim, orb):
-    """``trim`` with the orbit's command and body pitch: the reference a controller flying from ``orb`` regulates
-    about (its control derivatives stay the trim's)."""
-    return dataclasses.replace(trim, command=orb.command, body_pitch=orb.body_pitch)
 
 
 def make_controller(scenario, mass: float, progress=None):
@@ -207,7 +203,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         start_t = orb.time if orb is not None else \
             int(round(sc.hold_beats / tr.command.frequency / h)) * h  # (the held start: hold_beats, then release)
         hb.set_wind(dataclasses.replace(wind, start=wind.start + start_t))
-    ref = on_orbit(tr, orb) if orb is not None else tr  # what the controller regulates about
+    ref = orbit_mod.on_orbit(tr, orb) if orb is not None else tr  # what the controller regulates about
     sp = Setpoint(tuple(sc.setpoint_position), math.radians(sc.setpoint_yaw_deg))
     if controller is None:
         controller = make_controller(sc, hb.mass, progress=say)
@@ -260,8 +256,6 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
 
         nst, lift_i, work_i = native.state(d), _S["lift_impulse"], _S["work"]
     if orb is not None:
-        from . import orbit as orbit_mod
-
         orbit_mod.start(hb, orb, position=sc.start_position, rpy=tuple(rpy),
                         velocity=np.asarray(sc.start_velocity, dtype=float) + kicks)
         if recorder is not None:
@@ -278,16 +272,12 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         hb.release(velocity=hold_v[:3] + kicks, angular_velocity=hold_v[3:])
     t0 = float(d.time)
     n = int(round(sim_s / h))
-    # The controller runs a whole number of times a wingbeat, at fixed wingbeat phases midway between the
-    # stroke reversals at which its commands latch (flapsim.hover.wingbeat.ModulatedWingbeat).  On a
-    # step count instead (147 steps against 294.1 a beat) the update drifted through the latch by half a
-    # beat every 37 s, and the loop's stability with it.
-    per_beat = max(1, int(round(controller.rate_hz / start_cmd.frequency)))
-    next_tick = (math.floor(hb.pattern.phase * per_beat - 0.5) + 1.5) / per_beat
+    # the controller runs a whole number of times a wingbeat, at fixed wingbeat phases (update_schedule)
+    per_beat, next_tick = update_schedule(controller.rate_hz, start_cmd.frequency, hb.pattern.phase)
     update_phases = []
     beat_lift, beat_now, beat_sum, beat_steps = [], None, 0.0, 0  # aerodynamic vertical force per wingbeat
     ev_i = 0
-    rows_t, rows_p, rows_sp, rows_tilt, rows_cmd, rows_rpy, rows_up = [], [], [], [], [], [], []
+    rows_t, rows_p, rows_sp, rows_cmd, rows_rpy, rows_up = [], [], [], [], [], []
     power = 0.0
     worst_margin = math.inf
     cmd = start_cmd
@@ -334,8 +324,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 rows_t.append(t)
                 rows_p.append(com)
                 rows_sp.append(np.asarray(sp.position, dtype=float))
-                rows_tilt.append(hb.tilt_deg())
-                rows_up.append(d.xmat[hb.torso].reshape(3, 3)[:, 2].copy())
+                rows_up.append(d.xmat[hb.torso].reshape(3, 3)[:, 2].copy())  # (the tilt follows from it)
                 rows_cmd.append(cmd.as_tuple())
                 R = d.xmat[hb.torso].reshape(3, 3)
                 rows_rpy.append(np.degrees([math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1, min(1, R[2, 0]))),
@@ -411,6 +400,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             print(file=sys.stderr)
     wall = time.perf_counter() - wall0
     t_arr, P, SP = np.array(rows_t), np.array(rows_p), np.array(rows_sp)
+    # the angle between the body's z axis and the vertical, deg (as Hummingbird.tilt_deg)
+    rows_tilt = np.degrees(np.arccos(np.clip(np.array(rows_up).reshape(-1, 3)[:, 2], -1.0, 1.0)))
     err = np.linalg.norm(P - SP, axis=1)
     after = t_arr >= sc.settle_after_s
     band = sc.settle_band_m

@@ -76,20 +76,31 @@ def _read(prefix: str, k: str) -> dict | None:
     return data if isinstance(data, dict) and data.get("key") == k else None
 
 
-def _write(prefix: str, k: str, data: dict) -> Path | None:
-    """Write entry ``prefix`` of key ``k`` atomically; None when caching is off or the folder is not writable."""
+def _atomic(name: str, write) -> Path | None:
+    """``write(tmp_path)`` a file, then move it to ``name`` in the cache folder (atomically; a failed write
+    leaves nothing behind).  None when caching is off or the folder is not writable."""
     d = cache_dir()
     if d is None:
         return None
+    f = d / name
+    tmp = f.with_name(f".{f.stem}.{os.getpid()}.tmp{f.suffix}")
     try:
         d.mkdir(parents=True, exist_ok=True)
-        f = d / f"{prefix}-{k[:32]}.json"
-        tmp = f.with_name(f".{f.name}.{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({"key": k, "flapsim_version": __version__, **data}, indent=1))
+        write(tmp)
         os.replace(tmp, f)
         return f
     except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
         return None
+
+
+def _write(prefix: str, k: str, data: dict) -> Path | None:
+    """Write entry ``prefix`` of key ``k`` atomically; None when caching is off or the folder is not writable."""
+    text = json.dumps({"key": k, "flapsim_version": __version__, **data}, indent=1)
+    return _atomic(f"{prefix}-{k[:32]}.json", lambda tmp: tmp.write_text(text))
 
 
 def load(k: str, command_type) -> Trim | None:
@@ -161,24 +172,9 @@ def load_orbit(k: str, command_type):
 
 def store_orbit(k: str, orbit) -> Path | None:
     """Write ``orbit`` under key ``k`` (atomically); None when caching is off or the folder is not writable."""
-    d = cache_dir()
-    if d is None:
-        return None
     cmd = dataclasses.asdict(orbit.command)
-    try:
-        d.mkdir(parents=True, exist_ok=True)
-        f = d / f"orbit-{k[:32]}.npz"
-        tmp = f.with_name(f".{f.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, key=np.array(k), command_type=np.array(type(orbit.command).__name__),
-                 command_names=np.array(list(cmd)), command=np.array(list(cmd.values()), dtype=float),
-                 plugin=orbit.plugin, wings=np.array([orbit.wings.start, orbit.wings.stop]), t0=orbit.t0,
-                 body_pitch=orbit.body_pitch, seconds=orbit.seconds,
-                 **{"part_" + n: a for n, a in orbit.parts.items()})
-        os.replace(tmp, f)
-        return f
-    except OSError:
-        try:
-            tmp.unlink()
-        except (OSError, UnboundLocalError):
-            pass
-        return None
+    return _atomic(f"orbit-{k[:32]}.npz", lambda tmp: np.savez(
+        tmp, key=np.array(k), command_type=np.array(type(orbit.command).__name__),
+        command_names=np.array(list(cmd)), command=np.array(list(cmd.values()), dtype=float),
+        plugin=orbit.plugin, wings=np.array([orbit.wings.start, orbit.wings.stop]), t0=orbit.t0,
+        body_pitch=orbit.body_pitch, seconds=orbit.seconds, **{"part_" + n: a for n, a in orbit.parts.items()}))

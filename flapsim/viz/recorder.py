@@ -114,6 +114,7 @@ class RerunRecorder:
         self.rr = rr
         self.aero = aero
         self.model = aero.model
+        self._span = max(w.decl.wing.R for w in aero.wings)  # the longest wing, m: the arrows' and camera's scale
         self.extra_views = dict(extra_views or {})
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -189,7 +190,7 @@ class RerunRecorder:
         mujoco.mj_kinematics(m, d)
         w0 = self.aero.wings[0]
         target = d.xpos[w0.body] + d.xmat[w0.body].reshape(3, 3) @ w0.decl.origin
-        span = max(max(w.decl.wing.R for w in self.aero.wings), 0.15)  # small vehicles: stand back far enough
+        span = max(self._span, 0.15)  # small vehicles: stand back far enough
         eye = rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=target + span * np.array([1.3, -1.6, 1.0]),
                                 look_target=target - np.array([0.0, 0.0, 0.3 * span]), eye_up=[0.0, 0.0, 1.0],
                                 tracking_entity=self._tracked())
@@ -217,7 +218,7 @@ class RerunRecorder:
     def _info_text(self) -> str:
         parts = ["```json\n" + json.dumps(self._info, indent=2, default=str) + "\n```"]
         if self.force_scale is not None:
-            span = max(w.decl.wing.R for w in self.aero.wings)
+            span = self._span
             parts.append(f"Force arrows: {self.force_scale:g} m per N, drawn at most {ARROW_CLIP:g} wing lengths "
                          f"({ARROW_CLIP * span:.3g} m) long (the plots carry the true values).")
         if self._summary:
@@ -489,7 +490,7 @@ class RerunRecorder:
         for k, raw in enumerate(self._raw):
             raw["frame"][:n, 5] = self._tips_of(k, n)
         derived = [self._derive(k, n) for k in range(len(self._raw))]
-        span = max(w.decl.wing.R for w in self.aero.wings)
+        span = self._span
         if self.force_scale is None:
             # typical, not peak, forces get a visible length: the median is drawn 0.4 R long.  (Scaled on the
             # 95th percentile, the robot's arrows were 1.9 mm at the median: its reversal spikes set the scale.)
