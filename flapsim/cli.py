@@ -110,6 +110,14 @@ def _timing_label(timing) -> str:
     return f"flip over {dur:g} of a cycle, starting {start:+g} from reversal"
 
 
+def _recording(files) -> str:
+    """The recording's file, or its segments (a long run: flapsim.viz.recorder), with how to open them."""
+    if len(files) == 1:
+        return f"{files[0]} (open it with: rerun {files[0]})"
+    return (f"{files[0]} and {len(files) - 1} more segment file(s) of the same recording (open them together: "
+            f"rerun {' '.join(map(str, files))})")
+
+
 def _bad_file(path) -> str | None:
     """Why an output file cannot be written at ``path`` (None if it can): checked before any simulation."""
     p = Path(path)
@@ -251,7 +259,8 @@ def cmd_robofly(args) -> int:
                                   "cycles": fluid.steps / fluid.steps_per_cycle}
     if record is not None:
         sim_wall = record.wall_s - record.recorder_s
-        result["rrd"] = {"path": str(args.rrd), "logging_s": record.recorder_s, "simulation_s": sim_wall,
+        result["rrd"] = {"path": str(args.rrd), "files": list(record.rrd_files), "logging_s": record.recorder_s,
+                         "simulation_s": sim_wall,
                          "logging_share_of_simulation": record.recorder_s / sim_wall}
     if args.json:
         print(json.dumps(result, indent=2))
@@ -288,7 +297,7 @@ def cmd_robofly(args) -> int:
     print(f"traces: {traces}" + (f"; figure: {png}" if png else " (install matplotlib for a figure)"))
     if record is not None:
         r = result["rrd"]
-        print(f"rerun recording: {args.rrd} (open it with: rerun {args.rrd}); logging took "
+        print(f"rerun recording: {_recording(r['files'] or [args.rrd])}; logging took "
               f"{r['logging_s']:.2f} s, {100 * r['logging_share_of_simulation']:.0f} % of the simulation's "
               f"{r['simulation_s']:.2f} s")
     return 0
@@ -417,7 +426,7 @@ def cmd_hover(args) -> int:
         print(f"figure: {s['figure']}")
     if s.get("viewer_closed_at_s") is not None:
         print(f"viewer closed at t = {s['viewer_closed_at_s']:.3f} s: the run ended there")
-    print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {args.rrd}" if args.rrd else "")
+    print(f"simulated {s['sim_s']:.2f} s in {s['wall_s']:.1f} s wall" + (f"; recording: {_recording(s.get('rrd_files') or [args.rrd])}" if args.rrd else "")
           + (f"; video: {s['video']['path']} ({s['video']['frames']} frames, {s['video']['slowdown']:g}x slower than "
              "real time)" if "video" in s else ""))
     return 0

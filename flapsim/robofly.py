@@ -101,6 +101,9 @@ class RoboflyRun:
     converged_after : int or None
         Cycles after which the per-cycle means had settled (see :data:`PERIODIC_TOLERANCE`); None for a
         run of a fixed length.
+    rrd_files : tuple of str
+        A recorded run's files: the ``.rrd`` asked for, then any segments a long recording went on in
+        (:class:`flapsim.viz.RerunRecorder`'s ``segment_rows``).
     """
 
     t: np.ndarray
@@ -114,6 +117,7 @@ class RoboflyRun:
     recorder_s: float = 0.0
     steps_per_cycle: int = 0
     converged_after: int | None = None
+    rrd_files: tuple = ()  # the recording's files: one, or a long run's segments (RerunRecorder)
 
     @property
     def mean_lift(self) -> float:
@@ -290,6 +294,7 @@ def run(
                      converged_after=converged_after)
     if recorder is not None:
         out.recorder_s = recorder.wall_s
+        out.rrd_files = tuple(str(f) for f in recorder.paths)
         recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,
                         "measured_mean_lift_N": MEASURED_LIFT_N, "measured_mean_drag_N": MEASURED_DRAG_N,
                         "servo_tracking_max_error_deg": out.tracking_deg, "wall_s": wall,

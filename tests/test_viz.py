@@ -261,3 +261,48 @@ def test_force_arrows_are_scaled_on_the_median_and_clipped_at_the_reversal_spike
     assert np.mean(L > 0.005) > 0.9  # (scaled on the 95th percentile, three quarters were under 3 mm)
     np.testing.assert_allclose(rec_mod._clipped(np.array([[3.0, 4.0, 0.0], [0.3, 0.4, 0.0]]), 1.0),
                                [[0.6, 0.8, 0.0], [0.3, 0.4, 0.0]])
+
+
+def test_a_long_recording_goes_on_in_segment_files_each_complete_and_none_losing_a_row(tmp_path):
+    """Rerun's file sink indexes every chunk until the file is closed; segments bound that index (issue 14).
+    Every segment must be a whole file (footer: it reads back without the no-footer warning) with the scene and
+    metadata, of the same recording, and together they hold every logged row once, in order."""
+    from rerun.chunk import RrdReader
+
+    from flapsim.viz import RerunRecorder
+
+    path = tmp_path / "long.rrd"
+    stale = tmp_path / "long-004.rrd"  # an earlier, longer recording's last segment
+    stale.write_bytes(b"old")
+    keep = tmp_path / "long-notes.rrd"  # not a segment name: left alone
+    keep.write_bytes(b"mine")
+    m, d, aero = _robofly()
+    with RerunRecorder(path, aero, batch=100, segment_rows=250) as rec:
+        for _ in _driven(m, d, aero, 1000):
+            pass
+    # 250 rows a file, ended at the first flush (every 100 rows) past it: 300, 300, 300, 100
+    assert rec.paths == [path] + [tmp_path / f"long-{k:03d}.rrd" for k in (2, 3, 4)]
+    assert keep.read_bytes() == b"mine"
+    times, ids = [], set()
+    for p in rec.paths:
+        reader = RrdReader(str(p))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a file without its footer warns
+            chunks = list(reader.stream())
+        ids |= {(r.application_id, r.recording_id) for r in reader.recordings()}
+        assert bool(reader.blueprints()) == (p == path), p.name  # the layout once (a blueprint per file leaks)
+        static = {ch.entity_path for ch in chunks if ch.is_static}
+        assert "/info" in static and any(e.startswith("/world/bodies/") for e in static), p.name
+        times.append(read(p)[0]["/plots/robofly/lift"][0])
+    assert [len(t) for t in times] == [300, 300, 300, 100]
+    assert np.all(np.diff(np.concatenate(times)) > 0)  # in order, none twice
+    assert len(ids) == 1  # one recording: the viewer shows the files as one
+
+
+def test_segment_rows_must_be_a_positive_integer(tmp_path):
+    from flapsim.viz import RerunRecorder
+
+    m, d, aero = _robofly()
+    for bad in (0, -5, 2.5, True):
+        with pytest.raises(ValueError, match="segment_rows"):
+            RerunRecorder(tmp_path / "x.rrd", aero, segment_rows=bad)

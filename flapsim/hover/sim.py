@@ -454,6 +454,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary,
                       beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
     if recorder is not None:
+        summary["rrd_files"] = [str(f) for f in recorder.paths]  # one, or a long run's segments (RerunRecorder)
         recorder.close(summary)
     if handle is not None:
         handle.close()

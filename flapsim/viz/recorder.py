@@ -22,10 +22,19 @@ Values are buffered in numpy arrays and sent with ``send_columns`` every
 file's index, which Rerun keeps in memory until the file is closed): a run that fails or is killed
 leaves a readable file with everything up to the last flush.  Rerun is
 imported only when a recorder is made.
+
+Memory stays bounded however long the run: Rerun's file sink keeps an index of every chunk it has written (the
+manifest of the file's footer) until the file is closed, about 1 KB a chunk, 0.7 MiB per 100,000 steps of the
+robot's default recording.  So a recording is written in segments of at most ``segment_rows`` logged steps each:
+``hover.rrd``, then ``hover-002.rrd``, ``hover-003.rrd``, ... (:attr:`RerunRecorder.paths`), each a complete file
+(footer, scene and metadata; the first also the layout) of the same recording; the viewer shows them as one when they are opened
+together (``rerun out/hover*.rrd``), and ``rerun rrd merge`` joins them into one file.  Segment files that an
+earlier recording to the same path left (``<stem>-NNN.rrd``) are removed when a recorder starts.
 """
 
 from __future__ import annotations
 
+import glob
 import json
 import math
 import time
@@ -55,6 +64,11 @@ COLORS = {
 
 #: The longest force arrow drawn, in wing lengths (longer ones are drawn at this length; see force_scale).
 ARROW_CLIP = 1.5
+
+#: Logged steps per file of a recording, by default (:class:`RerunRecorder`'s ``segment_rows``): Rerun's index of
+#: the file then holds at most about 200 flushes' chunks, some 13 MiB; the robot's default recording (every 10th
+#: step of 0.1 ms) starts a new file every 200 s of flight.
+SEGMENT_ROWS = 200_000
 
 
 def _clipped(v: np.ndarray, longest: float) -> np.ndarray:
@@ -92,6 +106,10 @@ class RerunRecorder:
         drawn 0.4 wing lengths long (1, 2, 5 steps).  An arrow longer than :data:`ARROW_CLIP` wing lengths (the
         added-mass spikes at the stroke reversals) is drawn at that length, in its direction; the plots carry
         the true values.
+    segment_rows : int or None
+        Logged steps per file (default :data:`SEGMENT_ROWS`; a file ends at the first flush past it): past it the recording
+        goes on in the next segment file (``<stem>-002.rrd``, ...), so that Rerun's per-file chunk index, and with
+        it the memory, stays bounded.  None: one file, whatever its length.
     extra_views : dict of str to list of str, optional
         Panels for the :meth:`log_scalars` series: title -> the series' names, one unit per panel (the hover
         runner's: position and setpoint, position error, attitude, command).  Default: all of them in one
@@ -100,7 +118,7 @@ class RerunRecorder:
 
     def __init__(self, path, aero, *, model_file: str | None = None, scenario: dict | None = None, every: int = 1,
                  strip_arrows: bool = False, batch: int = 1024, force_scale: float | None = None,
-                 extra_views: dict | None = None,
+                 extra_views: dict | None = None, segment_rows: int | None = SEGMENT_ROWS,
                  application_id: str = "flapsim"):
         import rerun as rr
         import rerun.blueprint as rrb
@@ -109,6 +127,9 @@ class RerunRecorder:
             raise ValueError(f"every must be an integer >= 1 (log every N-th step), got {every!r}")
         if isinstance(batch, bool) or int(batch) != batch or batch < 1:
             raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+        if segment_rows is not None and (isinstance(segment_rows, bool) or int(segment_rows) != segment_rows
+                                         or segment_rows < 1):
+            raise ValueError(f"segment_rows must be an integer >= 1 (logged steps per file), got {segment_rows!r}")
         if force_scale is not None and not (math.isfinite(force_scale) and force_scale > 0):
             raise ValueError(f"force_scale must be a positive length per force, m/N, got {force_scale!r}")
         self.rr = rr
@@ -118,6 +139,13 @@ class RerunRecorder:
         self.extra_views = dict(extra_views or {})
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        #: Every file of this recording, in order: :attr:`path`, then the segments it went on in.
+        self.paths = [self.path]
+        self.segment_rows = None if segment_rows is None else int(segment_rows)
+        self._segment_logged = 0  # logged steps flushed into the current file
+        for old in self.path.parent.glob(f"{glob.escape(self.path.stem)}-[0-9][0-9][0-9]*{self.path.suffix}"):
+            if old.stem[len(self.path.stem) + 1:].isdigit():
+                old.unlink()  # an earlier recording's segments: they would be opened with this one's
         self.every = int(every)
         self.batch = int(batch)
         self.strip_arrows = bool(strip_arrows)
@@ -146,20 +174,37 @@ class RerunRecorder:
         self._bodies = [b for b in range(1, m.nbody) if self._has_visual(b) or b in {w.body for w in aero.wings}]
         self._body_path = {b: f"world/bodies/{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or b}"
                            for b in self._bodies}
-        self.rec.save(str(self.path), default_blueprint=self._blueprint(rrb))
-        self._static_scene()
         info = {"flapsim": __version__, "model_file": model_file, "wings": aero.wing_names,
                 "rho_kg_m3": aero.rho, "timestep_s": float(m.opt.timestep), "log_every": self.every,
                 "scenario": scenario or {}}
         self._info, self._summary = info, None
-        self._log_info()
-        self.rec.send_property("flapsim", rr.AnyValues(**{k: json.dumps(v, default=str) for k, v in info.items()}))
+        self._open(self.path)
         self._alloc()
         self._tip_local = {w.name: w.decl.origin + w.decl.wing.R * w.e_s for w in aero.wings}
         aero.add_observer(self._on_step)
         self.setup_s = time.perf_counter() - t0
 
     # -- set-up ---------------------------------------------------------------
+    def _open(self, path: Path) -> None:
+        """Write from now on to ``path`` (the previous file, if any, is closed with its footer), starting it
+        with what every file of the recording holds: the static scene and the metadata.  The first file also
+        holds the blueprint (the layout of the files opened together; Rerun 0.41 keeps some 0.6 MiB for every
+        blueprint it saves until the process ends, so the later segments go without: bounded memory)."""
+        import rerun.blueprint as rrb
+
+        self.rec.save(str(path), default_blueprint=self._blueprint(rrb) if path == self.path else None)
+        self._static_scene()
+        self._log_info()
+        self.rec.send_property("flapsim", self.rr.AnyValues(**{k: json.dumps(v, default=str)
+                                                             for k, v in self._info.items()}))
+        self._segment_logged = 0
+
+    def _next_segment(self) -> None:
+        k = len(self.paths) + 1
+        path = self.path.with_name(f"{self.path.stem}-{k:03d}{self.path.suffix}")
+        self.paths.append(path)
+        self._open(path)
+
     def _log_info(self) -> None:
         self.rec.log("info", self.rr.TextDocument(self._info_text(), media_type=self.rr.MediaType.MARKDOWN),
                      static=True)
@@ -545,8 +590,11 @@ class RerunRecorder:
                      rr.Scalars.columns(scalars=np.array([r[2] for r in rows])))
                 self._extra[name] = []
         self.rec.flush()
+        self._segment_logged += n
         self._rows = 0
         self._tip_from = 0
+        if not final and self.segment_rows is not None and self._segment_logged >= self.segment_rows:
+            self._next_segment()
         self._wall += time.perf_counter() - t0
 
     def _derive(self, k: int, n: int) -> dict:
