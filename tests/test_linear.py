@@ -281,3 +281,19 @@ def test_fold_negative_handles_a_repeated_multiplier_and_refuses_a_defective_one
     J = np.array([[-0.3, 1.0, 0.0, 0.0], [0.0, -0.3, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.9]])
     with pytest.raises(ValueError, match="fold_negative"):
         fold_negative(V @ J @ np.linalg.inv(V))
+
+
+def test_a_repeated_multiplier_returned_as_a_conjugate_pair_still_has_its_real_eigenspace():
+    """LAPACK may return a repeated real multiplier as l +- 1e-16j with conjugate eigenvectors v, conj(v): their
+    real parts alone are parallel (the fold then called a diagonalisable multiplier defective, on numpy 2.4.6);
+    real and imaginary parts together span the real eigenspace."""
+    from flapsim.hover.linear import _real_basis
+
+    rng = np.random.default_rng(5)
+    a, b = np.linalg.qr(rng.normal(size=(5, 2)))[0].T
+    v = (a + 1j * b) * np.exp(0.7j)
+    Q = _real_basis(np.stack([v, v.conj()], axis=1))
+    assert Q is not None and Q.shape == (5, 2)
+    for u in (a, b):  # a and b lie in the basis's span
+        np.testing.assert_allclose(Q @ (Q.T @ u), u, atol=1e-12)
+    assert _real_basis(np.stack([a + 0j, a * (1 + 1e-12) + 0j], axis=1)) is None  # parallel: no 2-d eigenspace

@@ -378,11 +378,10 @@ def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
         # the cluster of (numerically) equal negative multipliers and as many left eigenvectors nearest them
         idx = np.flatnonzero(neg & ~done & (np.abs(w - w[k]) <= 1e-8 * scale))
         order = [j for j in np.argsort(np.abs(wl - w[k])) if not taken[j]][:len(idx)]
-        Vc, Uc = np.real(V[:, idx]), np.real(U[:, order])
-        G = Uc.T @ Vc
-        if np.linalg.cond(G) > 1e8:
+        Vc, Uc = _real_basis(V[:, idx]), _real_basis(U[:, order])
+        if Vc is None or Uc is None or np.linalg.cond(Uc.T @ Vc) > 1e8:
             raise ValueError(f"fold_negative: the multiplier {lam:+.3g} is defective (no spectral projector)")
-        out = out + (max(abs(lam), 1e-12) - lam) * (Vc @ np.linalg.solve(G, Uc.T))
+        out = out + (max(abs(lam), 1e-12) - lam) * (Vc @ np.linalg.solve(Uc.T @ Vc, Uc.T))
         done[idx] = True
         taken[order] = True
     # the folded map must have no real multiplier <= 0 left and keep every other one
@@ -396,6 +395,19 @@ def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
 
 
 # ---- LQR -----------------------------------------------------------------------------------------------
+def _real_basis(X: np.ndarray):
+    """A real orthonormal basis of the span of a cluster's (numerically real) eigenvectors ``X`` (n, k), or None
+    if they span fewer than k dimensions (a defective multiplier).  LAPACK may return a repeated real
+    multiplier as a pair l +- 1e-16j with conjugate eigenvectors, whose real parts alone are parallel: their
+    real and imaginary parts together span the same real subspace."""
+    k = X.shape[1]
+    B = np.hstack([X.real, X.imag])
+    Q, sv, _ = np.linalg.svd(B, full_matrices=False)
+    if sv[k - 1] <= 1e-8 * sv[0]:
+        return None
+    return Q[:, :k]
+
+
 def lqr(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray, *, tol: float = 1e-12,
         max_iter: int = 100000) -> tuple[np.ndarray, np.ndarray]:
     """Discrete LQR: the gain ``K`` (``u = -K x``) and the Riccati solution ``P``, by iterating the Riccati map."""
