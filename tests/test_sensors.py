@@ -105,6 +105,34 @@ def test_sampled_sensors_say_when_they_next_sample_and_ideal_ones_that_they_samp
     assert s.next_due() == pytest.approx(0.002, abs=1e-9)  # the IMU's next 1 kHz sample after 0.0011 s
 
 
+def test_the_next_due_time_after_a_sample_is_what_the_sensors_say_once_it_is_in():
+    """next_due(now): the runner flies the whole stretch after a sample at once; it must be the next time at
+    which anything changes (a sample, an arrival), as the sensors report it once the sample is taken.  At odd
+    rates the mocap, IMU and arrival times interleave in every order."""
+    for rates in ((200.0, 1000.0), (170.0, 730.0), (333.0, 90.0), (50.0, 40.0)):
+        s = Sensors.robot(seed=1, mocap_rate_hz=rates[0], imu_rate_hz=rates[1], mocap_delay=0.0137)
+        t, changes = 0.0, 0
+        while t < 0.12:
+            predicted = s.next_due(now=t)
+            held = (s._mocap, s._gyro, None if s._q_est is None else s._q_est.copy())
+            s._sampled(Measurement(t, np.zeros(3), np.array([1.0, 0, 0, 0]), np.ones(3), np.zeros(3)))
+            assert s.next_due() == predicted, (rates, t)
+            changes += held[0] is not s._mocap or held[1] is not s._gyro
+            t = max(t + H, H * math.ceil(predicted / H - 1e-6))  # to the first step at or past the due time
+        assert changes > 0.12 * min(rates)
+
+
+def test_the_estimated_attitude_changes_only_at_the_imu_samples_and_mocap_arrivals():
+    """The robot's estimator runs at its IMU's rate: between samples it holds its value, so that one reading
+    per stretch between due times is what a per-step runner sees (the runner's native stretches)."""
+    s = Sensors.robot(seed=2)
+    prev, due = None, None
+    for t, _, m in _stream(s, 0.1, omega=np.array([2.0, -1.0, 0.5])):
+        if prev is not None and not np.array_equal(m.quaternion, prev):
+            assert t == pytest.approx(due, abs=1e-9), t  # a change only at a due time
+        prev, due = m.quaternion, s.next_due()
+
+
 class _PerStep:
     """A stand-in viewer: the runner steps one at a time while one is open (nothing is shown)."""
 

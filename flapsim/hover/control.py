@@ -158,15 +158,30 @@ class Sensors:
             self._sum -= v0 * w0
             self._count -= w0
 
-    def next_due(self) -> float | None:
+    def next_due(self, now: float | None = None) -> float | None:
         """The next time (s) at which a sample is taken or a late one arrives; None if the sensors sample every
-        step (the ideal ones, and any with an unsampled channel)."""
+        step (the ideal ones, and any with an unsampled channel).
+
+        ``now``: the time of a :meth:`sample` about to be taken: the next time after it (what this returns once
+        that sample is in), so that a runner can fly the whole stretch up to it at once."""
         if self.mocap_rate_hz is None or self.imu_rate_hz is None:
             return None
-        due = min(self._next_mocap, self._next_imu)
-        if self._mocap_line:
-            due = min(due, self._mocap_line[0][0] + self.mocap_delay)
-        return due
+        if now is None:
+            due = min(self._next_mocap, self._next_imu)
+            if self._mocap_line:
+                due = min(due, self._mocap_line[0][0] + self.mocap_delay)
+            return due
+        # (the same rules as _sampled's)
+        mocap_now = now >= self._next_mocap - 1e-12
+        nm = max(self._next_mocap + 1.0 / self.mocap_rate_hz, now) if mocap_now else self._next_mocap
+        ni = self._next_imu
+        if now >= ni - 1e-12 or self._gyro is None:
+            ni = max(ni + 1.0 / self.imu_rate_hz, now)
+        due = min(nm, ni)
+        for ts, _, _ in self._mocap_line:  # the first sample still in flight after this one's arrivals
+            if ts > now - self.mocap_delay + 1e-12:
+                return min(due, ts + self.mocap_delay)
+        return min(due, now + self.mocap_delay) if mocap_now else due
 
     #: Gain of the attitude estimator's correction towards each (late) motion-capture sample: with 200 Hz
     #: samples a time constant of about 0.1 s.
@@ -174,10 +189,13 @@ class Sensors:
 
     def _sampled(self, m: Measurement) -> Measurement:
         """What the sensors report at time m.t: held samples at their rates, noise and bias at sampling; with a
-        late motion capture, the attitude of an estimator that propagates the gyro and corrects towards each
-        motion-capture sample as it arrives (as the robot's does: Flappy's sensor fusion)."""
+        late motion capture, the attitude of an estimator that runs at the IMU's samples (as the robot's does:
+        Flappy's sensor fusion): it integrates the gyro sample it holds over the time it held it and corrects
+        towards each motion-capture sample as it arrives.  Between samples nothing changes, so a runner that
+        samples once per stretch between the due times (:meth:`next_due`) reads what a per-step one does."""
         rng, t = self.rng, m.t
         pos, quat, gyro = m.position, m.quaternion, m.gyro
+        estimating = self.mocap_delay > 0 and self.mocap_rate_hz is not None
         arrived = []
         if self.mocap_rate_hz is not None:
             if t >= self._next_mocap - 1e-12:
@@ -197,19 +215,28 @@ class Sensors:
             pos, quat = self._mocap if self._mocap is not None else (pos, quat)
         if self.imu_rate_hz is not None:
             if t >= self._next_imu - 1e-12 or self._gyro is None:
+                if estimating:
+                    self._propagate(t, m.quaternion)  # with the sample held until now
                 self._gyro = gyro + self.gyro_bias + (rng.normal(0.0, self.gyro_noise, 3) if self.gyro_noise else 0.0)
                 self._next_imu = max(self._next_imu + 1.0 / self.imu_rate_hz, t)
             gyro = self._gyro
-        if self.mocap_delay > 0 and self.mocap_rate_hz is not None:
-            quat = self._estimate(t, gyro, arrived, m.quaternion)
+        if estimating:
+            if self.imu_rate_hz is None:  # a gyro read every step: the estimate moves every step
+                self._propagate(t, m.quaternion)
+                self._gyro = gyro
+            for ts, qm in arrived:
+                self._correct(ts, qm)
+            quat = self._q_est.copy()
         return Measurement(t, pos, quat, gyro, m.accelerometer)
 
-    def _estimate(self, t, gyro, arrived, q_start):
-        if self._q_est is None:  # started from the true attitude
+    def _propagate(self, t, q_start):
+        """The estimate carried to time t by the gyro sample held since the last IMU sample (started from the
+        true attitude ``q_start`` at the first); kept in the history the late samples are compared with."""
+        if self._q_est is None:
             self._q_est = np.array(q_start, dtype=float)
-        else:
+        elif self._gyro is not None and t > self._t_prev:
             dq = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(gyro * (t - self._t_prev)))
+            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self._gyro * (t - self._t_prev)))
             q = np.zeros(4)
             mujoco.mju_mulQuat(q, self._q_est, dq)
             self._q_est = q / math.sqrt(q.dot(q))  # (np.linalg.norm's own arithmetic, without its overhead)
@@ -218,28 +245,30 @@ class Sensors:
         hist.append((t, self._q_est.copy()))
         while hist and hist[0][0] < t - self.mocap_delay - 0.02:
             hist.popleft()
-        for ts, qm in arrived:
-            # the estimate nearest in time to the sample (the first of two as near): the times increase, so the
-            # distance falls to its least and then rises
-            best, then = math.inf, None
-            for th, qh in hist:
-                dist = abs(th - ts)
-                if dist < best:
-                    best, then = dist, qh
-                elif dist > best:
-                    break
-            err = np.zeros(3)
-            inv = np.zeros(4)
-            mujoco.mju_negQuat(inv, then)
-            qe = np.zeros(4)
-            mujoco.mju_mulQuat(qe, inv, qm)
-            mujoco.mju_quat2Vel(err, qe, 1.0)  # body-frame rotation from the estimate then to the sample
-            dq = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self.ESTIMATOR_GAIN * err))
-            q = np.zeros(4)
-            mujoco.mju_mulQuat(q, self._q_est, dq)
-            self._q_est = q / math.sqrt(q.dot(q))
-        return self._q_est.copy()
+
+    def _correct(self, ts, qm):
+        """Turn the estimate towards a motion-capture sample taken at time ts, by the error between the sample
+        and the estimate then."""
+        # the estimate nearest in time to the sample (the first of two as near): the times increase, so the
+        # distance falls to its least and then rises
+        best, then = math.inf, None
+        for th, qh in self._q_hist:
+            dist = abs(th - ts)
+            if dist < best:
+                best, then = dist, qh
+            elif dist > best:
+                break
+        err = np.zeros(3)
+        inv = np.zeros(4)
+        mujoco.mju_negQuat(inv, then)
+        qe = np.zeros(4)
+        mujoco.mju_mulQuat(qe, inv, qm)
+        mujoco.mju_quat2Vel(err, qe, 1.0)  # body-frame rotation from the estimate then to the sample
+        dq = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self.ESTIMATOR_GAIN * err))
+        q = np.zeros(4)
+        mujoco.mju_mulQuat(q, self._q_est, dq)
+        self._q_est = q / math.sqrt(q.dot(q))
 
     def read(self, t: float) -> Reading | None:
         """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet.

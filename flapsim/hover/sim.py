@@ -305,7 +305,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             if stretches:
                 # (the update ticks at the first step whose start is past its phase, as in per-step runs: drive()
                 # leaves the clock at the last step's start)
-                due = [sensors.next_due(), drive_t0 + next_tick / freq + h,
+                due = [sensors.next_due(now=d.time), drive_t0 + next_tick / freq + h,
                        drive_t0 + (math.floor(hb.pattern.phase) + 1.0) / freq]
                 if ev_i < len(events):
                     due.append(t0 + events[ev_i]["t"])
