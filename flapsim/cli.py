@@ -98,7 +98,14 @@ def _writable_dir(path: Path) -> str | None:
             import os
 
             if not os.access(parent, os.W_OK | os.X_OK):
-                return f"{parent} is not writable"
+                return f"{parent} is not writable: it cannot hold new files"
+            import tempfile
+
+            try:  # (os.access lets root through where nothing can be created, e.g. under /proc)
+                with tempfile.TemporaryFile(dir=parent):
+                    pass
+            except OSError as e:
+                return f"{parent} cannot hold new files ({e.strerror or e})"
             return None
     return None
 
@@ -416,7 +423,9 @@ def cmd_hover(args) -> int:
     if "open_loop_growth" in s:
         g = s["open_loop_growth"]
         dbl = f"{g['doubling_s']:.3f} s" if g.get("doubling_s") else "n/a"
-        if g.get("method") == "extrema":
+        if g.get("why"):
+            print(f"open loop: no growth to measure: {g['why']}")
+        elif g.get("method") == "extrema":
             print(f"open loop (feedback off after {sc.open_loop_after_s:g} s): the {g['mode']} motion swings with period "
                   f"{g['period_s']:.2f} s; its amplitude doubles every {dbl} (from the swings' extrema)")
         else:
@@ -616,8 +625,8 @@ def main(argv=None) -> int:
     b.set_defaults(func=cmd_bench)
     args = p.parse_args(argv)
     cyc = getattr(args, "cycles", None)
-    if cyc is not None and (not math.isfinite(cyc) or cyc <= 0):
-        p.error("--cycles must be a positive number")
+    if cyc is not None and (not math.isfinite(cyc) or cyc < 1):
+        p.error(f"--cycles must be a number >= 1 (the figures are the last whole cycle's means), got {cyc:g}")
     if not -1.0 <= getattr(args, "start_phase", 0.0) <= 1.0:
         p.error("--start-phase must lie in [-1, 1] (cycles)")
     if (getattr(args, "rrd_every", 1) or 1) < 1:

@@ -112,10 +112,14 @@ def rollout(job: tuple) -> dict:
     sc = _case_scenario(case)
     sc = dataclasses.replace(sc, controller_kind=kind, **({"lqr": dict(gains)} if kind == "lqr"
                                                            else {"gains": {**sc.gains, **dict(gains)}}))
+    from .coupling.session import SimulationDivergedError
+
     try:
         res = sim.run(sc, seconds=seconds)
-    except (FloatingPointError, ValueError) as exc:
-        return {"cost": 1100.0, "failed": str(exc)}
+    except (FloatingPointError, ValueError, SimulationDivergedError) as exc:
+        # (a candidate whose gains make MuJoCo reset a diverged simulation, or the loads blow up, scores as the
+        # worst; it must not end the search)
+        return {"cost": 1100.0, "failed": f"{type(exc).__name__}: {exc}"}
     err = np.linalg.norm(res.position - res.setpoint, axis=1)
     bad = np.flatnonzero((err > 0.5) | (res.tilt_deg > 90.0) | (res.position[:, 2] < 0.02))
     if bad.size:

@@ -162,6 +162,8 @@ def test_a_well_declared_wing_binds():
     (("chord_axis=-1 0 0", "chord_axis=1 0 0"), "flip it"),
     (("pitch=pitch", "pitch=stroke"), "named both"),
     (("planform=rectangle", "strips=1000000000000; planform=rectangle"), "strips must be an integer from 1 to"),
+    (("planform=rectangle", "strips=\u00b2; planform=rectangle"), "strips must be an integer from 1 to"),  # a digit
+    # to str.isdigit, not to int(): it was a bare ValueError
 ])
 def test_bad_wing_geometry_is_a_named_error(change, words):
     from flapsim.coupling import DeclarationError
@@ -263,6 +265,15 @@ def test_hover_json_has_null_not_nan_for_an_empty_window(capsys):
     assert "NaN" not in text and json.loads(text)["position_rms_m"] is None
 
 
+def test_an_open_loop_run_shorter_than_its_feedback_says_there_is_no_growth_to_measure(capsys):
+    """open_loop freezes the command after 1 s: a 0.3 s run has no open-loop stretch (it was an IndexError)."""
+    import json
+
+    assert main(["hover", "open_loop", "--seconds", "0.3", "--json"]) == 0
+    g = json.loads(capsys.readouterr().out)["open_loop_growth"]
+    assert g["doubling_s"] is None and "after the feedback stopped at 1 s" in g["why"]
+
+
 # -- install anywhere: the wheel carries the models and scenarios ---------------------------------------------
 @pytest.mark.slow
 def test_the_wheel_carries_every_model_and_scenario(tmp_path):
@@ -329,7 +340,8 @@ def test_a_scenario_without_lift_is_refused_at_load(components, tmp_path):
 
 
 @pytest.mark.slow
-def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path):
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])  # (SIGINT printed a traceback through numba frames)
+def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path, signame):
     import os
     import signal
     import subprocess
@@ -343,7 +355,7 @@ def test_sigterm_closes_the_recording_and_prints_one_line(tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and not (rrd.exists() and rrd.stat().st_size > 100_000):
         time.sleep(0.5)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(getattr(signal, signame))
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
     assert "interrupted" in err and "Traceback" not in err
@@ -371,7 +383,10 @@ _BAD_SCENARIOS = {
     (["hover", "--video", "out.avi"], "ending in .mp4"),
     (["hover", "--video", "{tmp}/v.mp4", "--video-slowdown", "0"], "--video-slowdown must be a positive number"),
     (["view", "--slowdown", "-1"], "--slowdown must be a positive number"),
-    (["robofly", "--cycles", "0"], "--cycles must be a positive number"),
+    (["robofly", "--cycles", "0"], "--cycles must be a number >= 1"),
+    (["robofly", "--cycles", "0.9"], "--cycles must be a number >= 1"),  # (was an IndexError after every stage)
+    (["hover", "--seconds", "0.1", "--rrd", "/proc/flapsim.rrd"], "cannot hold new files"),  # (root passes os.access)
+    (["robofly", "--out", "/proc/flapsim"], "cannot hold new files"),
     (["robofly", "--timestep", "0"], "--timestep must be a finite positive number"),
     (["modes", "--beats", "0"], "--beats must be an integer >= 1"),
     (["bench", "--repeats", "0"], "--repeats must be >= 1"),
@@ -402,3 +417,39 @@ def test_the_compile_notice_shows_with_an_empty_numba_cache_dir(tmp_path):
                        env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)})
     assert r.returncode == 0, r.stderr[-1000:]
     assert "compiling the aerodynamics kernels" in r.stderr and str(tmp_path) in r.stderr
+
+
+def test_a_copy_of_a_bound_model_is_refused_with_a_message_that_says_why():
+    """Binding moves the density into flapsim (MuJoCo's own fluid forces off): a deepcopy of the bound model has
+    density 0.  Its error must say so, not only ask for a density (issue 14, item 2)."""
+    import copy
+
+    from flapsim.coupling import DeclarationError
+
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    Aerodynamics(m)
+    with pytest.raises(DeclarationError, match="copy of a model that flapsim has bound"):
+        Aerodynamics(copy.deepcopy(m))
+    Aerodynamics(m)  # the original binds again
+
+
+@pytest.mark.parametrize("timestep, driven, count", [(0.035, True, 170), (0.025, True, None), (0.035, False, None)])
+def test_the_resolution_warning_counts_the_wingbeat_once_and_not_for_a_wing_held_still(timestep, driven, count):
+    """Robofly's 5.95 s wingbeat: at 0.035 s, 170 steps (fewer than 200: one warning, with that count); at
+    0.025 s, 238 (none); a wing held still by its servos at the keyframe makes no wingbeat (none)."""
+    import warnings
+
+    m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
+    m.opt.timestep = timestep
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    pat, drive = robofly.pattern(), robofly.servos(m)
+    aero = Aerodynamics(m)
+    held = {key: (float(d.qpos[m.jnt_qposadr[m.joint(joint).id]]), 0.0, 0.0) for joint, key in robofly.JOINTS.items()}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for _ in range(int(6 / robofly.FREQUENCY_HZ / timestep)):
+            drive.apply(d, pat(d.time) if driven else held)
+            aero.step(d)
+    said = [str(w.message) for w in caught if "steps per wingbeat" in str(w.message)]
+    assert said == ([] if count is None else [said[0]]) and (count is None or f"{count} steps per" in said[0]), said

@@ -92,3 +92,17 @@ def test_the_default_tunes_the_controller_the_cases_fly(monkeypatch, capsys, tmp
     assert main(["tune", "--cases", "nosuch:0"]) == 2
     assert "no scenario file" in capsys.readouterr().err
     assert asked == ["lqr", "cascaded"]
+
+
+def test_a_candidate_that_makes_mujoco_reset_scores_worst_and_the_search_goes_on(monkeypatch):
+    """MuJoCo's auto-reset of a diverged simulation is a named error (SimulationDivergedError, a RuntimeError):
+    in a search it is one bad candidate, not the end of the search (it was a traceback that lost the search)."""
+    from flapsim.coupling.session import SimulationDivergedError
+    from flapsim.hover import sim
+
+    def diverges(*a, **k):
+        raise SimulationDivergedError("MuJoCo reset the simulation after bad accelerations")
+
+    monkeypatch.setattr(sim, "run", diverges)
+    out = tune.rollout(("cascaded", {"attitude_hz": 99.0}, tune.Case("tilt", 0), 0.4, 1.0))
+    assert out["cost"] == 1100.0 and "SimulationDivergedError" in out["failed"]

@@ -276,13 +276,17 @@ def test_a_long_recording_goes_on_in_segment_files_each_complete_and_none_losing
     stale.write_bytes(b"old")
     keep = tmp_path / "long-notes.rrd"  # not a segment name: left alone
     keep.write_bytes(b"mine")
+    mine = tmp_path / "long-2024.rrd"  # the user's own file, named like a segment: warned about, never removed
+    mine.write_bytes(b"mine")
     m, d, aero = _robofly()
-    with RerunRecorder(path, aero, batch=100, segment_rows=250) as rec:
+    with pytest.warns(UserWarning, match="long-004.rrd.*long-2024.rrd|long-2024.rrd.*long-004.rrd"):
+        rec = RerunRecorder(path, aero, batch=100, segment_rows=250)
+    with rec:
         for _ in _driven(m, d, aero, 1000):
             pass
     # 250 rows a file, ended at the first flush (every 100 rows) past it: 300, 300, 300, 100
     assert rec.paths == [path] + [tmp_path / f"long-{k:03d}.rrd" for k in (2, 3, 4)]
-    assert keep.read_bytes() == b"mine"
+    assert keep.read_bytes() == b"mine" and mine.read_bytes() == b"mine"
     times, ids = [], set()
     for p in rec.paths:
         reader = RrdReader(str(p))

@@ -286,6 +286,9 @@ def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> l
     if not (math.isfinite(density) and density > 0.0):
         raise DeclarationError(
             f"the fluid density is {density}: set <option density='...'/> to the fluid's density in kg/m^3"
+            + (" (a copy of a model that flapsim has bound has density 0 and the wing joints' added armature: "
+               "flapsim keeps the density itself and switches MuJoCo's own fluid forces off; copy or load the "
+               "model before binding it, or bind the original again)" if density == 0.0 else "")
         )
     used_bodies: dict[int, str] = {}
     for element, data in texts:
@@ -323,7 +326,7 @@ def parse_declarations(model: mujoco.MjModel, density: float | None = None) -> l
             joints[role] = j
         planform = _planform(element, f, model)
         strips_raw = f.get("strips", "20")
-        if not strips_raw.isdigit() or not 1 <= int(strips_raw) <= MAX_STRIPS:
+        if not (strips_raw.isascii() and strips_raw.isdigit()) or not 1 <= int(strips_raw) <= MAX_STRIPS:
             raise DeclarationError(f"<text name='{element}'>: strips must be an integer from 1 to {MAX_STRIPS}, "
                                    f"got '{strips_raw}'")
         spacing = f.get("spacing", "uniform")

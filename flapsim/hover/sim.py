@@ -449,8 +449,14 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         start = int(np.searchsorted(t_arr, sc.open_loop_after_s))  # from when the feedback stops
         over = np.flatnonzero(tilt[start:] > 80.0)
         cut = start + int(over[0]) if over.size else len(tilt)  # before the Euler angles flip
-        summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
-                                              beat_hz=tr.command.frequency)
+        if cut - start < 3:  # the run ended (or tipped over) before the feedback stopped: nothing to measure
+            summary["open_loop_growth"] = {
+                "mode": None, "method": None, "doubling_s": None,
+                "why": f"fewer than 3 controller samples after the feedback stopped at {sc.open_loop_after_s:g} s "
+                       f"(the run is {sim_s:g} s)"}
+        else:
+            summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
+                                                  beat_hz=tr.command.frequency)
     res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary,
                       beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
     if recorder is not None:

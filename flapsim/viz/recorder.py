@@ -28,8 +28,9 @@ manifest of the file's footer) until the file is closed, about 1 KB a chunk, 0.7
 robot's default recording.  So a recording is written in segments of at most ``segment_rows`` logged steps each:
 ``hover.rrd``, then ``hover-002.rrd``, ``hover-003.rrd``, ... (:attr:`RerunRecorder.paths`), each a complete file
 (footer, scene and metadata; the first also the layout) of the same recording; the viewer shows them as one when they are opened
-together (``rerun out/hover*.rrd``), and ``rerun rrd merge`` joins them into one file.  Segment files that an
-earlier recording to the same path left (``<stem>-NNN.rrd``) are removed when a recorder starts.
+together (``rerun out/hover*.rrd``), and ``rerun rrd merge`` joins them into one file.  Files already named as
+segments of the path (``<stem>-NNN.rrd``, an earlier, longer recording's) are left alone, with a warning; a segment
+this recording writes replaces the file of its name.
 """
 
 from __future__ import annotations
@@ -143,9 +144,15 @@ class RerunRecorder:
         self.paths = [self.path]
         self.segment_rows = None if segment_rows is None else int(segment_rows)
         self._segment_logged = 0  # logged steps flushed into the current file
-        for old in self.path.parent.glob(f"{glob.escape(self.path.stem)}-[0-9][0-9][0-9]*{self.path.suffix}"):
-            if old.stem[len(self.path.stem) + 1:].isdigit():
-                old.unlink()  # an earlier recording's segments: they would be opened with this one's
+        stale = sorted(str(f) for f in self.path.parent.glob(f"{glob.escape(self.path.stem)}-[0-9][0-9][0-9]*"
+                                                             f"{glob.escape(self.path.suffix)}")
+                       if f.stem[len(self.path.stem) + 1:].isascii() and f.stem[len(self.path.stem) + 1:].isdigit())
+        if stale:  # (not removed: they may be the user's own files; a segment this recording writes replaces one)
+            import warnings
+
+            warnings.warn(f"{', '.join(stale)}: named as segments of {self.path} but not (yet) written by this "
+                          f"recording; move them away before opening {self.path.stem}*{self.path.suffix} together",
+                          stacklevel=2)
         self.every = int(every)
         self.batch = int(batch)
         self.strip_arrows = bool(strip_arrows)
