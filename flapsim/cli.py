@@ -218,6 +218,14 @@ def cmd_robofly(args) -> int:
         print(f"flapsim robofly: {type(exc).__name__} in stage {len(runs) + 1}: {exc} (stages finished: {done})",
               file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the finished stages' traces are kept, one line says so
+        kept = ""
+        if runs:
+            path = robofly.save_traces(Path(args.out) / "robofly_traces.npz", runs)
+            kept = f"; the finished stages' traces are in {path} ({', '.join(runs)})"
+        print(f"flapsim robofly: interrupted in stage {len(runs) + 1} of {len(robofly.STAGES)}{kept}",
+              file=sys.stderr)
+        return 130
     wall_all = time.perf_counter() - wall_all
     best = runs["+ added mass, 1/2 KJ"]
     out = Path(args.out)

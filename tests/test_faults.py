@@ -240,6 +240,19 @@ def test_tune_prints_the_result_even_if_writing_fails(tmp_path, monkeypatch, cap
     assert "could not write" in cap.err
 
 
+def test_tune_without_out_writes_no_file_and_says_how_to_save(tmp_path, monkeypatch, capsys):
+    """Without --out nothing is written (it overwrote out/tuned.toml), and the summary says how to keep it."""
+    from flapsim import tune
+
+    monkeypatch.setattr(tune, "tune", lambda *a, **k: {**_fake_result(), "seconds": 1.0, "generations": 1,
+                                                         "population": 1, "backend": "local", "wall_s": 0.1})
+    written = []
+    monkeypatch.setattr(tune, "write_scenario", lambda *a, **k: written.append(a))
+    monkeypatch.chdir(tmp_path)
+    assert main(["tune", "--cases", "tilt:0"]) == 0
+    assert not written and not any(tmp_path.rglob("*.toml")) and "--out" in capsys.readouterr().out
+
+
 # -- 7. tracebacks turned into one-line errors ---------------------------------------------------------------
 def test_binary_and_non_utf8_scenario_files_are_named_errors(tmp_path, capsys):
     (tmp_path / "bin.toml").write_bytes(b"name = \"x\"\x00\x01")
@@ -433,18 +446,22 @@ def test_a_copy_of_a_bound_model_is_refused_with_a_message_that_says_why():
     Aerodynamics(m)  # the original binds again
 
 
-@pytest.mark.parametrize("timestep, driven, count", [(0.035, True, 170), (0.025, True, None), (0.035, False, None)])
-def test_the_resolution_warning_counts_the_wingbeat_once_and_not_for_a_wing_held_still(timestep, driven, count):
+@pytest.mark.parametrize("timestep, driven, count, bound_at", [(0.035, True, 170, None), (0.025, True, None, None),
+                                                              (0.035, False, None, None), (0.035, True, 170, 0.006)])
+def test_the_resolution_warning_counts_the_wingbeat_once_and_not_for_a_wing_held_still(timestep, driven, count,
+                                                                                      bound_at):
     """Robofly's 5.95 s wingbeat: at 0.035 s, 170 steps (fewer than 200: one warning, with that count); at
-    0.025 s, 238 (none); a wing held still by its servos at the keyframe makes no wingbeat (none)."""
+    0.025 s, 238 (none); a wing held still by its servos at the keyframe makes no wingbeat (none); bound at
+    6 ms and then flown at 35 ms (item 4: as the viewer lets a user do), the warning counts the steps flown."""
     import warnings
 
     m = mujoco.MjModel.from_xml_path(str(model_path("robofly/robofly.xml")))
-    m.opt.timestep = timestep
+    m.opt.timestep = bound_at or timestep
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     pat, drive = robofly.pattern(), robofly.servos(m)
     aero = Aerodynamics(m)
+    m.opt.timestep = timestep
     held = {key: (float(d.qpos[m.jnt_qposadr[m.joint(joint).id]]), 0.0, 0.0) for joint, key in robofly.JOINTS.items()}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -453,3 +470,26 @@ def test_the_resolution_warning_counts_the_wingbeat_once_and_not_for_a_wing_held
             aero.step(d)
     said = [str(w.message) for w in caught if "steps per wingbeat" in str(w.message)]
     assert said == ([] if count is None else [said[0]]) and (count is None or f"{count} steps per" in said[0]), said
+
+
+@pytest.mark.slow
+def test_an_interrupted_robofly_keeps_the_finished_stages_traces_and_prints_one_line(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    env = {**os.environ, "HOME": str(tmp_path)}
+    proc = subprocess.Popen([sys.executable, "-m", "flapsim", "robofly", "--cycles", "8", "--timestep", "0.0005",
+                             "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)
+    for line in proc.stderr:  # the progress lines: once the second stage has started, the first is finished
+        if "stage 2/" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    said = [ln for ln in err.splitlines() if ln.startswith("flapsim")]
+    assert len(said) == 1 and "interrupted in stage 2 of" in said[0] and "Traceback" not in err, err
+    traces = np.load(tmp_path / "robofly_traces.npz")
+    assert any(k.endswith("__lift") for k in traces.files) and not out.strip()
