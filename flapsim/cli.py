@@ -54,9 +54,10 @@ def _features(runs: dict, f: float) -> dict:
     }
 
 
-def _plot(path: Path, runs: dict) -> Path | None:
+def _plot(path: Path, runs: dict, *, measured: bool = True, periodic: bool = True) -> Path | None:
     """One wingbeat cycle of every stage against t/T, as the paper plots its forces: the last cycle of each
-    stage's run (periodic by then), lift above and drag below, the measured means as labelled lines."""
+    stage's run, lift above and drag below; ``measured``: Robofly's measured means as labelled lines (they
+    are the advanced timing's); ``periodic``: the runs were flown until periodic (else a fixed length)."""
     try:
         import matplotlib
 
@@ -75,14 +76,16 @@ def _plot(path: Path, runs: dict) -> Path | None:
         x = phase[last] - (phase[-1] - 1.0)
         for ax, y in ((axes[0], r.lift), (axes[1], r.drag)):
             ax.plot(x, np.asarray(y)[last], lw=1.1, color=colours(k % 10), label=name)
-    for ax, mean, what in ((axes[0], 0.40, "lift"), (axes[1], 0.60, "drag")):
+    for ax, mean, what in ((axes[0], 0.40, "lift"), (axes[1], 0.60, "drag")) if measured else ():
         ax.axhline(mean, color="k", ls=":", lw=1.2, label=f"measured mean {what}, {mean:.2f} N (Robofly)")
     axes[0].set_ylabel("lift F_V (N)")
     axes[1].set_ylabel("drag, opposing the motion (N)")
-    axes[1].set_xlabel("t / T over the run's last cycle (periodic by then: every cycle is this one)")
+    axes[1].set_xlabel("t / T over the run's last cycle" + (" (periodic by then: every cycle is this one)"
+                                                            if periodic else " (a fixed-length run)"))
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.suptitle("Robofly, indicial-Polhamus build-up (flapsim): one periodic cycle per stage", fontsize=11)
+    fig.suptitle("Robofly, indicial-Polhamus build-up (flapsim): " + ("one periodic cycle per stage" if periodic
+                                                                       else "the last cycle per stage"), fontsize=11)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
@@ -230,7 +233,8 @@ def cmd_robofly(args) -> int:
     best = runs["+ added mass, 1/2 KJ"]
     out = Path(args.out)
     traces = robofly.save_traces(out / "robofly_traces.npz", {**runs, **({"mujoco fluid": fluid} if fluid else {})})
-    png = _plot(out / "robofly_lift_drag.png", runs)
+    measured = args.timing == "advanced"  # Robofly's measured means (paper Section 9) are for this timing
+    png = _plot(out / "robofly_lift_drag.png", runs, measured=measured, periodic=cycles is None)
     dur, start = ROTATION_TIMINGS[args.timing]
     steps_per_beat = best.steps_per_cycle
 
@@ -260,7 +264,8 @@ def cmd_robofly(args) -> int:
         "measured_mean_drag_N": robofly.MEASURED_DRAG_N,
         "paper_mean_lift_N": 0.37,
         "paper_mean_drag_N": 1.00,
-        "lift_error_vs_measured": best.cycle_mean_lift / robofly.MEASURED_LIFT_N - 1.0,
+        "measured_timing": "advanced",  # the measured means' rotation timing (paper Section 9)
+        "lift_error_vs_measured": best.cycle_mean_lift / robofly.MEASURED_LIFT_N - 1.0 if measured else None,
         "stages": {n: stage_summary(r) for n, r in runs.items()},
         "features": _features(runs, robofly.FREQUENCY_HZ),
         "servo_tracking_max_error_deg": max(r.tracking_deg for r in runs.values()),
@@ -293,13 +298,18 @@ def cmd_robofly(args) -> int:
     if fluid is not None:
         print(f"{'MuJoCo ellipsoid fluid':<24}{fluid.mean_lift:9.3f}{fluid.mean_drag:9.3f}{'':>8}   "
               "(flapsim off: what MuJoCo alone gives; stateless, so any window)")
-    print(f"{'measured (Dickinson)':<24}{0.40:9.2f}{0.60:9.2f}{'4':>8}   the paper's 8 strokes")
-    print(f"{'the paper model':<24}{0.37:9.2f}{1.00:9.2f}{'4':>8}")
+    if measured:
+        print(f"{'measured (Dickinson)':<24}{0.40:9.2f}{0.60:9.2f}{'4':>8}   the paper's 8 strokes")
+        print(f"{'the paper model':<24}{0.37:9.2f}{1.00:9.2f}{'4':>8}")
+    else:
+        print(f"(Robofly's measured means, 0.40 N lift and 0.60 N drag, and the paper's model are for the advanced "
+              f"timing, not {args.timing}: no comparison)")
     feat = result["features"]
     conv = f"converged after {best.converged_after} cycles" if best.converged_after else "fixed length"
-    print(f"full model, 1/2 Kutta-Joukowski added mass, periodic state ({conv}): lift {best.cycle_mean_lift:.3f} N "
-          f"({100 * result['lift_error_vs_measured']:+.1f} % vs measured), drag {best.cycle_mean_drag:.3f} N "
-          f"({100 * (best.cycle_mean_drag / 0.60 - 1):+.1f} %)")
+    vs = ((f" ({100 * result['lift_error_vs_measured']:+.1f} % vs measured)", f" ({100 * (best.cycle_mean_drag / 0.60 - 1):+.1f} %)")
+          if measured else ("", ""))
+    print(f"full model, 1/2 Kutta-Joukowski added mass, {'periodic state' if cycles is None else 'last cycle'} "
+          f"({conv}): lift {best.cycle_mean_lift:.3f} N{vs[0]}, drag {best.cycle_mean_drag:.3f} N{vs[1]}")
     if result["window_mean_lift_N"] is not None:
         print(f"the paper's window (its data: the first 8 strokes, 4 cycles, from rest): lift "
               f"{result['window_mean_lift_N']:.3f} N, drag {result['window_mean_drag_N']:.3f} N")
@@ -508,7 +518,8 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action):
         h = action.help or ""
-        if "default" in h or action.default in (None, False, argparse.SUPPRESS):
+        # (by identity: a default of 0 is a value to show, not "no default" as False is)
+        if "default" in h or action.default is None or action.default is False or action.default == argparse.SUPPRESS:
             return h
         return super()._get_help_string(action)
 
@@ -611,7 +622,7 @@ def main(argv=None) -> int:
     t.add_argument("--controller", choices=["auto", "cascaded", "lqr"], default="auto",
                    help="which gains to tune (auto: the controller the cases' scenarios fly: LQR weights on the robot)")
     t.add_argument("--start", default=None, help="starting gains NAME=VALUE,... (default: the defaults)")
-    t.add_argument("--generations", type=int, default=4)
+    t.add_argument("--generations", type=int, default=4, help="generations of the cross-entropy search")
     t.add_argument("--population", type=int, default=8, help="candidates per generation")
     t.add_argument("--seconds", type=float, default=1.5, help="simulated seconds per rollout")
     t.add_argument("--seed", type=int, default=0, help="seed of the search")

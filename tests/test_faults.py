@@ -493,3 +493,17 @@ def test_an_interrupted_robofly_keeps_the_finished_stages_traces_and_prints_one_
     assert len(said) == 1 and "interrupted in stage 2 of" in said[0] and "Traceback" not in err, err
     traces = np.load(tmp_path / "robofly_traces.npz")
     assert any(k.endswith("__lift") for k in traces.files) and not out.strip()
+
+
+@pytest.mark.parametrize("command", ["robofly", "hover", "modes", "tune", "bench", "view"])
+def test_every_command_help_shows_its_defaults_and_an_example(command, capsys):
+    """--help shows every default (a default of 0 too: it was hidden as if it were False) and an example."""
+    import re
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "example" in text
+    if command == "tune":
+        assert re.search(r"--seed SEED seed of the search \(default: 0\)", text)
+        assert re.search(r"--generations GENERATIONS generations of the cross-entropy search \(default: 4\)", text)

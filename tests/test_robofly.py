@@ -108,6 +108,19 @@ def test_cli_json(tmp_path, capsys):
     np.testing.assert_allclose(parts, traces["plus_added_mass_1_2_kj__lift"], rtol=1e-9, atol=1e-12)
 
 
+def test_cli_compares_with_the_measurement_only_for_its_own_timing(tmp_path, capsys):
+    """Robofly's measured 0.40 / 0.60 N are for the advanced rotation (paper Section 9): another timing gets no
+    'vs measured' figure (it printed one for every timing)."""
+    assert main(["robofly", "--json", "--cycles", "1", "--timing", "delayed", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["lift_error_vs_measured"] is None and out["measured_timing"] == "advanced"
+    assert main(["robofly", "--cycles", "1", "--timing", "delayed", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "vs measured" not in text and "no comparison" in text
+    assert main(["robofly", "--json", "--cycles", "1", "--out", str(tmp_path)]) == 0
+    assert json.loads(capsys.readouterr().out)["lift_error_vs_measured"] is not None
+
+
 def test_cli_reports_the_periodic_state_and_the_papers_window(tmp_path, capsys):
     assert main(["robofly", "--json", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
