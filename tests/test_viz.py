@@ -46,7 +46,8 @@ def test_recording_holds_the_vehicle_forces_wake_and_plots(recorded):
     path, run, (temporal, paths) = recorded
     for p in ["/world/bodies/wing", "/world/bodies/wing/planform", "/world/bodies/stroke_arm",
               "/world/tip/robofly", "/world/tip_path/robofly", "/world/wake/robofly", "/plots/robofly/lift",
-              "/plots/robofly/drag", "/plots/robofly/angles", "/plots/robofly/wake", "/plots/extra/commanded_deg",
+              "/plots/robofly/drag", "/plots/robofly/angles", "/plots/robofly/wake/downwash",
+              "/plots/robofly/wake/distance", "/plots/robofly/wake/strokes", "/plots/extra/commanded_deg",
               "/info", "/__properties/summary", "/__properties/flapsim"] + [f"/world/forces/robofly/{c}" for c in robofly.COMPONENT_NAMES + ("total",)]:
         assert p in paths, p
     # one row per accepted step in the time series and the moving bodies
@@ -55,6 +56,11 @@ def test_recording_holds_the_vehicle_forces_wake_and_plots(recorded):
     assert len(temporal["/world/forces/robofly/total"][0]) == run.steps
     # the wake filaments are redrawn at each reversal (2 in 1.2 cycles)
     assert len(temporal["/world/wake/robofly"][0]) >= 2
+    # the wake states each in their own plot and unit, unscaled: the strokes shed count 0, 1, 2 (they were
+    # one plot of m/s, semichords/100 and strokes/10)
+    (col,) = temporal["/plots/robofly/wake/strokes"][1].values()
+    counts = {v for row in col for v in row}
+    assert counts <= {0.0, 1.0, 2.0, 3.0} and max(counts) >= 2
 
 
 def test_logged_lift_equals_the_simulation_at_the_same_time(recorded):

@@ -12,8 +12,8 @@ simulation) and writes an ``.rrd`` file that shows:
   the last stroke; ``world/wake/<wing>``: the secondary-wake filaments at two
   radii, redrawn at each reversal (they move down by u_i T/2 each time);
 * ``plots/<wing>/lift``, ``plots/<wing>/drag``: every component and the total,
-  N; ``plots/<wing>/angles`` (deg), ``plots/<wing>/wake`` (downwash, m/s; distance
-  since reversal, semichords; strokes); ``plots/<name>`` for anything the caller adds;
+  N; ``plots/<wing>/angles`` (deg), ``plots/<wing>/wake/downwash`` (m/s), ``.../distance`` (since the
+  reversal, semichords), ``.../strokes`` (count), each its own plot; ``plots/<name>`` for anything the caller adds;
 * a default blueprint: the 3D view beside the plots, on the ``sim_time`` timeline;
 * ``info`` (model, scenario, flapsim version) and, at the end, the summary.
 
@@ -62,6 +62,10 @@ COLORS = {
     "added_mass_dirichlet": (148, 103, 189), "added_mass_kutta": (140, 86, 75), "total": (20, 20, 20),
 }
 
+
+#: The wake states plotted per wing (``plots/<wing>/wake/<state>``), each in its own unit.
+WAKE_STATES = (("downwash", "downwash u_i (m/s)"), ("distance", "distance since reversal s (semichords)"),
+               ("strokes", "strokes shed (count)"))
 
 #: The longest force arrow drawn, in wing lengths (longer ones are drawn at this length; see force_scale).
 ARROW_CLIP = 1.5
@@ -227,6 +231,10 @@ class RerunRecorder:
             plots += [rrb.TimeSeriesView(origin=f"/plots/{w.name}/lift", name=f"{w.name}: lift (N)"),
                       rrb.TimeSeriesView(origin=f"/plots/{w.name}/drag", name=f"{w.name}: drag, opposing motion (N)")]
         names = [w.name for w in self.aero.wings]
+        # the wake's states, one unit to a plot, in tabs of one panel per wing (after the angles, below)
+        wakes = [rrb.Tabs(*[rrb.TimeSeriesView(origin=f"/plots/{w.name}/wake/{state}", name=f"{w.name}: {label}")
+                            for state, label in WAKE_STATES], name=f"{w.name}: wake states")
+                 for w in self.aero.wings]
         vehicle = []
         if self.extra_views:  # the caller's extras in panels of their own, one unit each, in a column of their own
             plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names],
@@ -237,6 +245,7 @@ class RerunRecorder:
         else:
             plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names]
                                             + ["/plots/extra/**"], name="angles (deg) and commands"))
+        plots += wakes
         # look at the wings from a quarter of the way round, about 3 wing lengths away
         m, d = self.model, mujoco.MjData(self.model)
         mujoco.mj_kinematics(m, d)
@@ -336,9 +345,9 @@ class RerunRecorder:
                                                                      colors=[COLORS[c] for c in names]), static=True)
             self.rec.log(f"plots/{w.name}/angles", rr.SeriesLines(names=["theta", "psi", "beta"],
                                                                   colors=list(PALETTE[:3])), static=True)
-            self.rec.log(f"plots/{w.name}/wake", rr.SeriesLines(
-                names=["downwash u_i (m/s)", "distance s (semichords/100)", "strokes/10"],
-                colors=list(PALETTE[3:6])), static=True)
+            for (state, label), color in zip(WAKE_STATES, PALETTE[3:6]):  # one unit to a plot
+                self.rec.log(f"plots/{w.name}/wake/{state}", rr.SeriesLines(names=[label], colors=[color]),
+                             static=True)
             radius = 0.012 * w.decl.wing.R
             for comp in SERIES:
                 # colours and radii only: static data would shadow the per-step vectors of the same component
@@ -560,8 +569,8 @@ class RerunRecorder:
             send(f"plots/{w.name}/lift", idx, rr.Scalars.columns(scalars=d["lift"]))
             send(f"plots/{w.name}/drag", idx, rr.Scalars.columns(scalars=d["drag"]))
             send(f"plots/{w.name}/angles", idx, rr.Scalars.columns(scalars=np.degrees(raw["ang"][:n])))
-            wake = raw["wake"][:n] * np.array([1.0, 0.01, 0.1])
-            send(f"plots/{w.name}/wake", idx, rr.Scalars.columns(scalars=wake))
+            for k, (state, _) in enumerate(WAKE_STATES):
+                send(f"plots/{w.name}/wake/{state}", idx, rr.Scalars.columns(scalars=raw["wake"][:n, k]))
             for c, comp in enumerate(SERIES):
                 send(f"world/forces/{w.name}/{comp}", idx,
                      rr.Arrows3D.columns(origins=d["org"][:, c],
