@@ -26,11 +26,13 @@ def _progress(msg: str, quiet: bool) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
-def _features(runs: dict, f: float) -> dict:
-    """The behaviours the paper describes, measured on the traces (Section 9.1)."""
+def _features(runs: dict, f: float, start_phase: float = 0.0) -> dict:
+    """The behaviours the paper describes, measured on the traces (Section 9.1).  ``start_phase``: the cycle
+    phase at t = 0 (--start-phase): stroke k spans cycle phase [k/2, k/2 + 1/2), so a run that starts at 0.1
+    flies only the end of stroke 0's first quarter."""
     full = runs["+ added mass, 1/2 KJ"]
     t = full.t
-    phase = t * f * 2.0  # in strokes; stroke 0 is the first
+    phase = (t * f + start_phase) * 2.0  # in strokes; stroke 0 is the one the run starts in
     stroke = np.floor(phase + 1e-9).astype(int)
     early = (phase - stroke) < 0.25  # the first quarter of each stroke, where the starting peak is
     first = stroke == 0
@@ -39,11 +41,12 @@ def _features(runs: dict, f: float) -> dict:
         return float(np.max(y[m])) if np.any(m) else float("nan")
 
     def near_reversal(r):
-        ph = r.t * f * 2.0
+        ph = (r.t * f + start_phase) * 2.0
         return np.abs(ph - np.round(ph)) < 0.12
 
     qs, qsp = runs["quasi-steady"], runs["+ Polhamus"]
-    later = [peak(full.lift, early & (stroke == k)) for k in range(1, int(stroke.max()) + 1)]
+    later = [peak(full.lift, early & (stroke == k)) for k in range(1, int(stroke.max()) + 1)
+             if np.any(early & (stroke == k))]
     return {
         "quasi_steady_over_measured": runs["quasi-steady"].cycle_mean_lift / 0.40,
         "rotation_peak_lift_N": {"quasi-steady": peak(qs.lift, near_reversal(qs)),
@@ -267,7 +270,7 @@ def cmd_robofly(args) -> int:
         "measured_timing": "advanced",  # the measured means' rotation timing (paper Section 9)
         "lift_error_vs_measured": best.cycle_mean_lift / robofly.MEASURED_LIFT_N - 1.0 if measured else None,
         "stages": {n: stage_summary(r) for n, r in runs.items()},
-        "features": _features(runs, robofly.FREQUENCY_HZ),
+        "features": _features(runs, robofly.FREQUENCY_HZ, args.start_phase),
         "servo_tracking_max_error_deg": max(r.tracking_deg for r in runs.values()),
         "wall_s": best.wall_s,
         "wall_all_stages_s": wall_all,
@@ -311,7 +314,8 @@ def cmd_robofly(args) -> int:
     print(f"full model, 1/2 Kutta-Joukowski added mass, {'periodic state' if cycles is None else 'last cycle'} "
           f"({conv}): lift {best.cycle_mean_lift:.3f} N{vs[0]}, drag {best.cycle_mean_drag:.3f} N{vs[1]}")
     if result["window_mean_lift_N"] is not None:
-        print(f"the paper's window (its data: the first 8 strokes, 4 cycles, from rest): lift "
+        start = "" if args.start_phase == 0 else f"; this run from cycle phase {args.start_phase:g}, not from rest"
+        print(f"the paper's window (its data: the first 8 strokes, 4 cycles, from rest{start}): lift "
               f"{result['window_mean_lift_N']:.3f} N, drag {result['window_mean_drag_N']:.3f} N")
     print(f"rotation lift peak: {feat['rotation_peak_lift_N']['quasi-steady']:.2f} N quasi-steady, "
           f"{feat['rotation_peak_lift_N']['+ Polhamus']:.2f} N with Polhamus; "

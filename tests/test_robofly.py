@@ -169,6 +169,20 @@ def test_an_impulsive_start_suppresses_the_first_strokes_peak_through_the_wagner
     assert abs(a - b) < 0.01 * b
 
 
+def test_the_first_strokes_peak_line_counts_strokes_from_the_start_phase():
+    """flapsim robofly's 'first stroke's starting peak / later ones' with --start-phase: stroke k spans cycle
+    phase [k/2, k/2 + 1/2) (it put stroke 0 at t = 0 whatever the start phase): the same ratio as the
+    per-stroke peaks taken directly."""
+    from flapsim.cli import _features
+
+    runs = {name: robofly.run(components=comps, kutta_fraction=kf, start_phase=0.1, cycles=1.4)
+            for name, (comps, kf, _) in robofly.STAGES.items() if name in ("quasi-steady", "+ Polhamus",
+                                                                           "+ added mass, 1/2 KJ")}
+    feat = _features(runs, robofly.FREQUENCY_HZ, 0.1)
+    first, *later = _early_peaks(runs["+ added mass, 1/2 KJ"], 0.1, 3)
+    assert feat["first_stroke_early_peak_over_later"] == pytest.approx(first / np.mean(later), rel=1e-12)
+
+
 def test_the_wake_log_shows_the_first_rounds_loop_and_the_settled_wake(capsys):
     """Per stroke, at the max-chord strip: the first round's filaments keep their strength while u_i falls
     (the loop of issue 11); flapsim's filaments and descent repeat stroke after stroke."""
