@@ -155,6 +155,18 @@ def cmd_robofly(args) -> int:
     if args.rrd and (why := _bad_file(args.rrd)):
         print(f"flapsim robofly: --rrd {args.rrd}: {why}", file=sys.stderr)
         return 2
+    if args.video:
+        from .viz.video import VideoError, check_path
+
+        try:
+            check_path(args.video)
+        except VideoError as exc:
+            print(f"flapsim robofly: {exc}", file=sys.stderr)
+            return 2
+        if not (math.isfinite(args.video_slowdown) and args.video_slowdown > 0):
+            print(f"flapsim robofly: --video-slowdown must be a positive number, got {args.video_slowdown}",
+                  file=sys.stderr)
+            return 2
     h = args.timestep if args.timestep is not None else 0.006
     cycles_max = args.cycles if args.cycles is not None else robofly.MAX_CYCLES
     need = cycles_max / robofly.FREQUENCY_HZ / h * 15 * 8  # 15 float64 traces per step
@@ -214,6 +226,12 @@ def cmd_robofly(args) -> int:
             record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
                                  start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every,
                                  rrd_strip_arrows=args.strip_arrows)
+        filmed = None
+        if args.video:
+            _progress(f"[flapsim robofly] filming the full model (1/2 KJ) to {args.video}", quiet)
+            filmed = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
+                                 start_phase=args.start_phase,
+                                 video={"path": args.video, "slowdown": args.video_slowdown})
         fluid = None
         if args.compare == "mujoco-fluid":
             _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)
@@ -285,6 +303,8 @@ def cmd_robofly(args) -> int:
         result["rrd"] = {"path": str(args.rrd), "files": list(record.rrd_files), "logging_s": record.recorder_s,
                          "simulation_s": sim_wall,
                          "logging_share_of_simulation": record.recorder_s / sim_wall}
+    if filmed is not None:
+        result["video"] = filmed.video
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -324,6 +344,11 @@ def cmd_robofly(args) -> int:
     print(f"servo tracking: max error {result['servo_tracking_max_error_deg']:.3f} deg")
     print(f"wall: {best.wall_s:.2f} s for the full-model run ({wall_all:.1f} s for every stage)")
     print(f"traces: {traces}" + (f"; figure: {png}" if png else " (install matplotlib for a figure)"))
+    if filmed is not None:
+        v = filmed.video
+        print(f"video: {v['path']} ({v['frames']} frames, {1 / v['slowdown']:g}x faster than real time)"
+              if v["slowdown"] < 1 else f"video: {v['path']} ({v['frames']} frames, {v['slowdown']:g}x slower "
+              "than real time)")
     if record is not None:
         r = result["rrd"]
         print(f"rerun recording: {_recording(r['files'] or [args.rrd])}; logging took "
@@ -544,7 +569,8 @@ def main(argv=None) -> int:
     p.add_argument("--version", action="version", version=f"flapsim {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("robofly", help="the paper's Robofly validation, stage by stage", formatter_class=_Help,
-                       epilog='examples: flapsim robofly; flapsim robofly --sweep; flapsim robofly --wake-log --wake first-round')
+                       epilog='examples: flapsim robofly; flapsim robofly --sweep; flapsim robofly --wake-log --wake first-round; '
+                              'flapsim robofly --cycles 2 --video out/robofly.mp4')
     r.add_argument("--timing", choices=sorted(ROTATION_TIMINGS), default="advanced",
                    help="rotation timing of Sane & Dickinson 2001 (default: advanced, as the paper's data)")
     r.add_argument("--cycles", type=float, default=None,
@@ -574,6 +600,11 @@ def main(argv=None) -> int:
     r.add_argument("--rrd-every", type=int, default=1,
                    help="log every N-th step to the recording (reversals are always logged; default 1)")
     r.add_argument("--strip-arrows", action="store_true", help="draw one force arrow per strip in the recording")
+    r.add_argument("--video", default=None, help="write an MP4 video of the full-model run (MuJoCo's offscreen "
+                   "renderer, the model's side camera; headless: MUJOCO_GL=egl is set when there is no display)")
+    r.add_argument("--video-slowdown", type=float, default=0.25,
+                   help="how many times slower than real time the video plays (below 1: faster; the 5.95 s "
+                        "wingbeat then lasts 5.95 N s)")
     r.set_defaults(func=cmd_robofly)
     h = sub.add_parser("hover", help="fly a hover scenario of the hummingbird robot in closed loop", formatter_class=_Help,
                        epilog='examples: flapsim hover; flapsim hover tilt --json; flapsim hover push --variant actuated --controller lqr; flapsim hover --seconds 1 --video out/hover.mp4')

@@ -60,6 +60,9 @@ STAGES = {
     "+ added mass": (COMPONENT_NAMES, 1.0, "mean unchanged, 0.37 N (Fig. 17); drag 1.00 N (Fig. 29)"),
     "+ added mass, 1/2 KJ": (COMPONENT_NAMES, 0.5, "best fit (Fig. 22): 0.37 N"),
 }
+#: Robofly's video plays 4x faster than real time (``slowdown`` 0.25): its 5.95 s wingbeat in 1.5 s.
+VIDEO_SLOWDOWN = 0.25
+
 PAPER_MEAN = {"+ secondary wake": (0.37, None), "+ added mass": (0.37, 1.00), "+ added mass, 1/2 KJ": (0.37, None)}
 
 
@@ -104,6 +107,8 @@ class RoboflyRun:
     rrd_files : tuple of str
         A recorded run's files: the ``.rrd`` asked for, then any segments a long recording went on in
         (:class:`flapsim.viz.RerunRecorder`'s ``segment_rows``).
+    video : dict or None
+        With ``video``: the MP4's path, its frames and its slowdown.
     """
 
     t: np.ndarray
@@ -118,6 +123,7 @@ class RoboflyRun:
     steps_per_cycle: int = 0
     converged_after: int | None = None
     rrd_files: tuple = ()  # the recording's files: one, or a long run's segments (RerunRecorder)
+    video: dict | None = None  # a video's path, frames and slowdown
 
     @property
     def mean_lift(self) -> float:
@@ -187,6 +193,7 @@ def run(
     rrd: str | Path | None = None,
     rrd_every: int = 1,
     rrd_strip_arrows: bool = False,
+    video: dict | None = None,
     wingbeat: WingbeatPattern | None = None,
     max_cycles: int = MAX_CYCLES,
     tolerance: float = PERIODIC_TOLERANCE,
@@ -202,6 +209,9 @@ def run(
     rear reversal: the joints start on the pattern, angle and rate.
     ``rrd`` writes a Rerun recording of the run there (every ``rrd_every``-th
     step, reversals always); the run's ``recorder_s`` is the time spent in it.
+    ``video``, ``{"path": ".mp4 file", "slowdown": N, ...}`` (the keywords of
+    :class:`flapsim.viz.video.VideoWriter`; camera ``side``, slowdown :data:`VIDEO_SLOWDOWN` by default),
+    writes a video of the run, rendered offscreen.
     ``cycles=None`` flies whole cycles until the per-cycle mean lift and drag have settled (two
     cycle-to-cycle changes in a row within ``tolerance``, see :data:`PERIODIC_TOLERANCE`), at least
     the paper's 4 and at most ``max_cycles``; :class:`NotPeriodicError` if they do not.
@@ -212,6 +222,9 @@ def run(
     """
     if model is None:
         model = _load(timestep, strips)
+        if video is not None:  # robofly.xml has no light of its own (scene.xml adds one): the headlight's
+            model.vis.headlight.ambient[:] = 0.3
+            model.vis.headlight.diffuse[:] = 0.6
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("start").id)
     pat = wingbeat if wingbeat is not None else pattern(timing, start_phase)
@@ -228,6 +241,16 @@ def run(
         probe = _FluidProbe(model, wing_body)
     else:
         aero = Aerodynamics(model, config=cfg)
+    writer = None
+    if video is not None:  # rendered after every accepted step (the coupling's observer), from the side camera
+        if aero is None:
+            raise ValueError("a video of the run needs flapsim's aerodynamics (not mujoco_fluid)")
+        from .viz.video import VideoWriter
+
+        writer = VideoWriter(video["path"], model, **{"camera": "side", "slowdown": VIDEO_SLOWDOWN,
+                                                      **{k: v for k, v in video.items() if k != "path"}})
+        aero.add_observer(lambda _aero, d: writer.maybe(d))
+        mujoco.mj_forward(model, data)  # (the first frame is rendered before the first step: its camera and bodies)
     recorder = None
     if rrd is not None:
         if aero is None:
@@ -286,12 +309,18 @@ def run(
         if recorder is not None:
             recorder.close({"status": "failed", "sim_time_s": float(data.time)})
         raise
+    finally:
+        if writer is not None:
+            writer.close()  # (a failed or interrupted run: the frames so far stay a playable video)
     wall = time.perf_counter() - wall0
     if aero is None:
         lift_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
         drag_by = {c: np.zeros(n) for c in COMPONENT_NAMES}
     out = RoboflyRun(t_out, lift, drag, lift_by, drag_by, math.degrees(worst), wall, n, steps_per_cycle=spc,
                      converged_after=converged_after)
+    if writer is not None:
+        out.video = {"path": str(writer.path), "frames": writer.frames,
+                     "slowdown": float(video.get("slowdown", VIDEO_SLOWDOWN))}
     if recorder is not None:
         out.recorder_s = recorder.wall_s
         out.rrd_files = tuple(str(f) for f in recorder.paths)

@@ -27,6 +27,22 @@ def test_a_headless_video_of_the_flight_decodes_with_the_frames_it_says(tmp_path
     assert float(np.mean(np.abs(frames[-1].astype(float) - frames[0]))) > 0.5  # the wings moved
 
 
+def test_robofly_video_of_the_full_model_run_decodes_with_its_frames(tmp_path):
+    """flapsim robofly --video: the full-model run from Robofly's side camera, 4x faster than real time by
+    default (its 5.95 s wingbeat in 1.5 s of video)."""
+    path = tmp_path / "robofly.mp4"
+    r = subprocess.run([sys.executable, "-m", "flapsim", "robofly", "--cycles", "1", "--video", str(path), "--json",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    v = json.loads(r.stdout)["video"]
+    # one cycle (1 / 0.168 s simulated) at 30 frames a second of video, 4x faster: 30 * 5.95 / 4 frames
+    assert v["slowdown"] == 0.25 and abs(v["frames"] - 30 / 0.168 / 4) <= 1.5
+    with av.open(str(path)) as c:
+        frames = [f.to_ndarray(format="rgb24") for f in c.decode(video=0)]
+    assert len(frames) == v["frames"] and float(np.std(frames[0])) > 2.0  # a scene (a blank frame is 0)
+    assert float(np.mean(np.abs(frames[len(frames) // 2].astype(float) - frames[0]))) > 0.5  # the wing moved
+
+
 @pytest.mark.parametrize("name, why", [("out.avi", "ending in .mp4"), ("adir.mp4", "is a directory")])
 def test_a_bad_video_path_is_refused_before_any_flight(tmp_path, name, why):
     (tmp_path / "adir.mp4").mkdir()
