@@ -131,6 +131,19 @@ def _recording(files) -> str:
             f"rerun {' '.join(map(str, files))})")
 
 
+def _bad_video(args) -> str | None:
+    """Why ``--video`` / ``--video-slowdown`` cannot be used (None if they can): checked before any work."""
+    from .viz.video import VideoError, check_path
+
+    try:
+        check_path(args.video)
+    except VideoError as exc:
+        return str(exc)
+    if not (math.isfinite(args.video_slowdown) and args.video_slowdown > 0):
+        return f"--video-slowdown must be a positive number, got {args.video_slowdown}"
+    return None
+
+
 def _bad_file(path) -> str | None:
     """Why an output file cannot be written at ``path`` (None if it can): checked before any simulation."""
     p = Path(path)
@@ -155,18 +168,9 @@ def cmd_robofly(args) -> int:
     if args.rrd and (why := _bad_file(args.rrd)):
         print(f"flapsim robofly: --rrd {args.rrd}: {why}", file=sys.stderr)
         return 2
-    if args.video:
-        from .viz.video import VideoError, check_path
-
-        try:
-            check_path(args.video)
-        except VideoError as exc:
-            print(f"flapsim robofly: {exc}", file=sys.stderr)
-            return 2
-        if not (math.isfinite(args.video_slowdown) and args.video_slowdown > 0):
-            print(f"flapsim robofly: --video-slowdown must be a positive number, got {args.video_slowdown}",
-                  file=sys.stderr)
-            return 2
+    if args.video and (why := _bad_video(args)):
+        print(f"flapsim robofly: {why}", file=sys.stderr)
+        return 2
     h = args.timestep if args.timestep is not None else 0.006
     cycles_max = args.cycles if args.cycles is not None else robofly.MAX_CYCLES
     need = cycles_max / robofly.FREQUENCY_HZ / h * 15 * 8  # 15 float64 traces per step
@@ -399,16 +403,8 @@ def cmd_hover(args) -> int:
 
     video = None
     if args.video:
-        from .viz.video import VideoError, check_path
-
-        try:
-            check_path(args.video)
-        except VideoError as exc:
-            print(f"flapsim hover: {exc}", file=sys.stderr)
-            return 2
-        if not (math.isfinite(args.video_slowdown) and args.video_slowdown > 0):
-            print(f"flapsim hover: --video-slowdown must be a positive number, got {args.video_slowdown}",
-                  file=sys.stderr)
+        if why := _bad_video(args):
+            print(f"flapsim hover: {why}", file=sys.stderr)
             return 2
         video = {"path": args.video, "slowdown": args.video_slowdown}
     viewer = None
