@@ -58,8 +58,8 @@ def _features(runs: dict, f: float, start_phase: float = 0.0) -> dict:
 
 
 def _plot(path: Path, runs: dict, *, measured: bool = True, periodic: bool = True) -> Path | None:
-    """One wingbeat cycle of every stage against t/T, as the paper plots its forces: the last cycle of each
-    stage's run, lift above and drag below; ``measured``: Robofly's measured means as labelled lines (they
+    """One wingbeat cycle of every stage against t/T, as the paper plots its forces: each stage's run
+    phase-averaged over its cycles after the first (RoboflyRun.phase_average), lift above and drag below; ``measured``: Robofly's measured means as labelled lines (they
     are the advanced timing's); ``periodic``: the runs were flown until periodic (else a fixed length)."""
     try:
         import matplotlib
@@ -72,23 +72,24 @@ def _plot(path: Path, runs: dict, *, measured: bool = True, periodic: bool = Tru
 
     fig, axes = plt.subplots(2, 1, figsize=(11, 7), sharex=True, constrained_layout=True)
     colours = plt.get_cmap("tab10")
+    averaged = set()
     for k, (name, r) in enumerate(runs.items()):
-        t = np.asarray(r.t)
-        phase = t * FREQUENCY_HZ
-        last = phase > phase[-1] - 1.0  # the last whole cycle
-        x = phase[last] - (phase[-1] - 1.0)
         for ax, y in ((axes[0], r.lift), (axes[1], r.drag)):
-            ax.plot(x, np.asarray(y)[last], lw=1.1, color=colours(k % 10), label=name)
+            x, mean, lo, hi, n = r.phase_average(y)  # over the cycles after the first (the start from rest)
+            ax.plot(x, mean, lw=1.1, color=colours(k % 10), label=name)
+            if n > 1:
+                ax.fill_between(x, lo, hi, color=colours(k % 10), alpha=0.12, lw=0)
+            averaged.add(n)
     for ax, mean, what in ((axes[0], 0.40, "lift"), (axes[1], 0.60, "drag")) if measured else ():
         ax.axhline(mean, color="k", ls=":", lw=1.2, label=f"measured mean {what}, {mean:.2f} N (Robofly)")
     axes[0].set_ylabel("lift F_V (N)")
     axes[1].set_ylabel("drag, opposing the motion (N)")
-    axes[1].set_xlabel("t / T over the run's last cycle" + (" (periodic by then: every cycle is this one)"
-                                                            if periodic else " (a fixed-length run)"))
+    span = (f"{min(averaged)}-{max(averaged)}" if len(averaged) > 1 else f"{min(averaged)}") if averaged else "0"
+    axes[1].set_xlabel(f"t / T: phase-averaged over each run's cycles after the first ({span} cycles; the band: "
+                       "their lowest and highest value at each phase)" + ("" if periodic else ", a fixed-length run"))
     axes[0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     axes[1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    fig.suptitle("Robofly, indicial-Polhamus build-up (flapsim): " + ("one periodic cycle per stage" if periodic
-                                                                       else "the last cycle per stage"), fontsize=11)
+    fig.suptitle("Robofly, indicial-Polhamus build-up (flapsim): one phase-averaged cycle per stage", fontsize=11)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -141,6 +141,21 @@ class RoboflyRun:
         k = len(y) // self.steps_per_cycle
         return y[: k * self.steps_per_cycle].reshape(k, self.steps_per_cycle).mean(axis=1)
 
+    def phase_average(self, y: np.ndarray | None = None, skip: int = 1):
+        """One cycle of ``y`` (default: the lift) averaged over the run's whole cycles at equal phase, the
+        first ``skip`` left out (the start from rest; all but the last are kept if the run is shorter).
+        Returns ``(t_over_T, mean, low, high, cycles)``: the cycle phase of each step (0 to 1), the
+        phase average, the lowest and highest value at that phase, and how many cycles were averaged."""
+        y = self.lift if y is None else np.asarray(y)
+        spc = self.steps_per_cycle
+        k = len(y) // spc
+        if k == 0:
+            raise ValueError("phase_average needs at least one whole cycle")
+        first = min(skip, k - 1)
+        cycles = y[first * spc: k * spc].reshape(k - first, spc)
+        x = (np.asarray(self.t[:spc]) - self.t[0]) / (spc * (self.t[1] - self.t[0])) if spc > 1 else np.zeros(1)
+        return x, cycles.mean(axis=0), cycles.min(axis=0), cycles.max(axis=0), k - first
+
     @property
     def cycle_mean_lift(self) -> float:
         """Mean lift over the last whole cycle, N: the periodic state once converged."""

@@ -197,3 +197,17 @@ def test_the_wake_log_shows_the_first_rounds_loop_and_the_settled_wake(capsys):
     assert new[-1]["downwash_m_s"] == pytest.approx(new[-3]["downwash_m_s"], rel=1e-3)
     assert new[-1]["filament_gamma_m2_s"][0] == pytest.approx(new[-3]["filament_gamma_m2_s"][0], rel=1e-3)
     assert all(z1 > z2 for z1, z2 in zip(new[-1]["filament_z_m"], new[-1]["filament_z_m"][1:]))  # newest highest
+
+
+def test_the_phase_averaged_cycle_is_the_mean_of_the_cycles_after_the_first():
+    """The figure's one cycle (as the paper plots its forces): the cycles after the start from rest averaged at
+    equal phase.  Checked against the cycle means (the phase average's mean is their mean) and against the
+    cycles themselves (the band holds every one of them)."""
+    r = robofly.run(kutta_fraction=0.5, cycles=3)
+    x, mean, lo, hi, n = r.phase_average(r.lift)
+    spc = r.steps_per_cycle
+    assert n == 2 and len(x) == len(mean) == spc and x[0] == 0.0 and x[-1] == pytest.approx(1 - 1 / spc)
+    assert float(np.mean(mean)) == pytest.approx(float(np.mean(r.cycle_means(r.lift)[1:])), rel=1e-12)
+    cycles = r.lift[spc:3 * spc].reshape(2, spc)
+    np.testing.assert_allclose(mean, cycles.mean(axis=0), rtol=0, atol=1e-15)
+    assert np.all(lo <= cycles) and np.all(cycles <= hi) and np.all(lo <= mean) and np.all(mean <= hi)
