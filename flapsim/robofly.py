@@ -273,7 +273,7 @@ def run(
         from .viz.recorder import RerunRecorder
 
         recorder = RerunRecorder(rrd, aero, model_file=str(model_path(ROBOFLY)), every=rrd_every,
-                                 strip_arrows=rrd_strip_arrows,
+                                 strip_arrows=rrd_strip_arrows, cycle_views=("lift", "drag"),
                                  scenario={"case": "robofly", "timing": timing, "cycles": cycles,
                                            "components": list(cfg.components.enabled()),
                                            "kutta_fraction": cfg.kutta_fraction, "start_phase": start_phase})
@@ -337,6 +337,11 @@ def run(
         out.video = {"path": str(writer.path), "frames": writer.frames,
                      "slowdown": float(video.get("slowdown", VIDEO_SLOWDOWN))}
     if recorder is not None:
+        if n >= spc:  # the paper's plot: one cycle, phase-averaged (RoboflyRun.phase_average), per component
+            for what, total, parts in (("lift", out.lift, out.lift_by), ("drag", out.drag, out.drag_by)):
+                x = out.phase_average(total)[0]
+                recorder.log_cycle(what, x / pat.frequency, {**{c: out.phase_average(parts[c])[1] for c in cfg.components.enabled()},
+                                                            "total": out.phase_average(total)[1]})
         out.recorder_s = recorder.wall_s
         out.rrd_files = tuple(str(f) for f in recorder.paths)
         recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,

@@ -316,3 +316,22 @@ def test_segment_rows_must_be_a_positive_integer(tmp_path):
     for bad in (0, -5, 2.5, True):
         with pytest.raises(ValueError, match="segment_rows"):
             RerunRecorder(tmp_path / "x.rrd", aero, segment_rows=bad)
+
+
+def test_a_robofly_recording_holds_its_phase_averaged_cycle_on_a_timeline_of_its_own(recorded):
+    """The paper's plot in Rerun: one cycle, phase-averaged, per component and in total, on `cycle_time`."""
+    from rerun.chunk import RrdReader
+
+    path, run, _ = recorded
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chunks = [ch for ch in RrdReader(str(path)).stream()
+                  if ch.entity_path == "/plots/cycle/lift" and not ch.is_static]
+    (ch,) = chunks
+    rb = ch.to_record_batch()
+    assert ch.timeline_names == ["cycle_time"]
+    t = np.asarray(rb.column("cycle_time").cast("int64").to_numpy()) * 1e-9
+    rows = np.array(rb.column("Scalars:scalars").to_pylist())
+    x, mean, *_ = run.phase_average(run.lift)
+    np.testing.assert_allclose(t, x / robofly.FREQUENCY_HZ, atol=1e-9)
+    np.testing.assert_allclose(rows[:, -1], mean, rtol=1e-12)  # the total, last of the series

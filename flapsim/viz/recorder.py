@@ -111,6 +111,9 @@ class RerunRecorder:
         drawn 0.4 wing lengths long (1, 2, 5 steps).  An arrow longer than :data:`ARROW_CLIP` wing lengths (the
         added-mass spikes at the stroke reversals) is drawn at that length, in its direction; the plots carry
         the true values.
+    cycle_views : tuple of str
+        The :meth:`log_cycle` plots the default layout shows, ``"lift"`` and/or ``"drag"``: each in a tab beside
+        the wings' own plot of it.
     segment_rows : int or None
         Logged steps per file (default :data:`SEGMENT_ROWS`; a file ends at the first flush past it): past it the recording
         goes on in the next segment file (``<stem>-002.rrd``, ...), so that Rerun's per-file chunk index, and with
@@ -124,6 +127,7 @@ class RerunRecorder:
     def __init__(self, path, aero, *, model_file: str | None = None, scenario: dict | None = None, every: int = 1,
                  strip_arrows: bool = False, batch: int = 1024, force_scale: float | None = None,
                  extra_views: dict | None = None, segment_rows: int | None = SEGMENT_ROWS,
+                 cycle_views: tuple = (),
                  application_id: str = "flapsim"):
         import rerun as rr
         import rerun.blueprint as rrb
@@ -142,6 +146,7 @@ class RerunRecorder:
         self.model = aero.model
         self._span = max(w.decl.wing.R for w in aero.wings)  # the longest wing, m: the arrows' and camera's scale
         self.extra_views = dict(extra_views or {})
+        self.cycle_views = tuple(cycle_views)
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         #: Every file of this recording, in order: :attr:`path`, then the segments it went on in.
@@ -228,8 +233,13 @@ class RerunRecorder:
     def _blueprint(self, rrb):
         plots = []
         for w in self.aero.wings:
-            plots += [rrb.TimeSeriesView(origin=f"/plots/{w.name}/lift", name=f"{w.name}: lift (N)"),
-                      rrb.TimeSeriesView(origin=f"/plots/{w.name}/drag", name=f"{w.name}: drag, opposing motion (N)")]
+            for kind, title in (("lift", "lift (N)"), ("drag", "drag, opposing motion (N)")):
+                view = rrb.TimeSeriesView(origin=f"/plots/{w.name}/{kind}", name=f"{w.name}: {title}")
+                if kind in self.cycle_views:  # beside it, one cycle phase-averaged (on its own timeline, cycle_time)
+                    view = rrb.Tabs(view, rrb.TimeSeriesView(origin=f"/plots/cycle/{kind}",
+                                                             name=f"one cycle, phase-averaged: {title} "
+                                                                  "(timeline cycle_time)"))
+                plots.append(view)
         names = [w.name for w in self.aero.wings]
         # the wake's states, one unit to a plot, in tabs of one panel per wing (after the angles, below)
         wakes = [rrb.Tabs(*[rrb.TimeSeriesView(origin=f"/plots/{w.name}/wake/{state}", name=f"{w.name}: {label}")
@@ -393,6 +403,18 @@ class RerunRecorder:
                 static=True)
             self._extra[name] = []  # (time, values) of the rows it was logged at
         self._pending_extra[name] = v
+
+    def log_cycle(self, name: str, t_in_cycle, series: dict) -> None:
+        """One cycle of ``series`` (name -> values, one per time), drawn under ``plots/cycle/<name>`` on a timeline
+        of its own, ``cycle_time``: the time within the cycle, s (a phase average: RoboflyRun.phase_average).
+        The default layout has a tab for it; the viewer shows it on that timeline."""
+        rr = self.rr
+        names = list(series)
+        self.rec.log(f"plots/cycle/{name}", rr.SeriesLines(
+            names=names, colors=[COLORS.get(n, PALETTE[k % len(PALETTE)]) for k, n in enumerate(names)]), static=True)
+        values = np.stack([np.asarray(series[n], dtype=float) for n in names], axis=1)
+        self.rec.send_columns(f"plots/cycle/{name}", [rr.TimeColumn("cycle_time", duration=np.asarray(t_in_cycle))],
+                              rr.Scalars.columns(scalars=values))
 
     def log_point(self, name: str, position) -> None:
         """A 3D point for ``world/<name>`` at the current step (the body, a setpoint); its path is drawn too."""
