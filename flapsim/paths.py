@@ -25,7 +25,9 @@ def data_root(source: Path = REPO_ROOT) -> Path:
     """The folder that holds ``models/mjcf`` and ``scenarios``: the source tree, else the installed data."""
     if _has_data(source):
         return source
-    installed = [Path(sysconfig.get_paths()["data"]), Path(sys.prefix), Path(site.getuserbase())]
+    here = Path(__file__).resolve().parents  # <prefix>/lib/pythonX.Y/site-packages/flapsim/paths.py (or Lib/...)
+    installed = [Path(sysconfig.get_paths()["data"]), Path(sys.prefix), Path(site.getuserbase()),
+                 *(here[k] for k in (4, 3) if len(here) > k)]  # (an install under another prefix: --prefix)
     for base in installed:
         if _has_data(base / "share" / "flapsim"):
             return base / "share" / "flapsim"

@@ -289,6 +289,37 @@ def test_an_open_loop_run_shorter_than_its_feedback_says_there_is_no_growth_to_m
 
 # -- install anywhere: the wheel carries the models and scenarios ---------------------------------------------
 @pytest.mark.slow
+def test_a_non_editable_install_runs_the_commands_from_anywhere(tmp_path):
+    """pip install . (not editable) into a prefix of its own: run from a folder outside the checkout, that
+    install's flapsim finds its models and scenarios (share/flapsim) and flies robofly and hover."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import sysconfig
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    prefix = tmp_path / "prefix"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--prefix", str(prefix), str(root)],
+                   check=True, capture_output=True, timeout=600)
+    purelib = sysconfig.get_path("purelib", vars={"base": str(prefix), "platbase": str(prefix)})
+    env = {**os.environ, "PYTHONPATH": purelib}
+    away = tmp_path / "elsewhere"
+    away.mkdir()
+
+    def flapsim(*argv):
+        r = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=600, cwd=away, env=env)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return r.stdout
+
+    where = flapsim("-c", "import flapsim, flapsim.paths as p; print(flapsim.__file__); print(p.DATA_ROOT)").split()
+    assert Path(where[0]).is_relative_to(prefix) and Path(where[1]) == prefix / "share" / "flapsim", where
+    assert json.loads(flapsim("-m", "flapsim", "robofly", "--cycles", "1", "--json", "--out", "out"))["stages"]
+    assert json.loads(flapsim("-m", "flapsim", "hover", "--seconds", "0.2", "--json"))["variant"] == "robot"
+
+
+@pytest.mark.slow
 def test_the_wheel_carries_every_model_and_scenario(tmp_path):
     import subprocess
     import sys
