@@ -301,7 +301,9 @@ def test_a_non_editable_install_runs_the_commands_from_anywhere(tmp_path):
 
     root = Path(__file__).resolve().parent.parent
     prefix = tmp_path / "prefix"
-    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--prefix", str(prefix), str(root)],
+    # (--ignore-installed: without it pip uninstalls the environment's own flapsim, the editable install, first)
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--ignore-installed", "-q", "--prefix",
+                    str(prefix), str(root)],
                    check=True, capture_output=True, timeout=600)
     purelib = sysconfig.get_path("purelib", vars={"base": str(prefix), "platbase": str(prefix)})
     env = {**os.environ, "PYTHONPATH": purelib}
@@ -317,6 +319,10 @@ def test_a_non_editable_install_runs_the_commands_from_anywhere(tmp_path):
     assert Path(where[0]).is_relative_to(prefix) and Path(where[1]) == prefix / "share" / "flapsim", where
     assert json.loads(flapsim("-m", "flapsim", "robofly", "--cycles", "1", "--json", "--out", "out"))["stages"]
     assert json.loads(flapsim("-m", "flapsim", "hover", "--seconds", "0.2", "--json"))["variant"] == "robot"
+    # and the environment's own flapsim is still there (the other tests' subprocesses import it)
+    mine = subprocess.run([sys.executable, "-c", "import flapsim; print(flapsim.__file__)"], capture_output=True,
+                          text=True, timeout=120, cwd=away)
+    assert mine.returncode == 0 and not Path(mine.stdout.strip()).is_relative_to(prefix), mine.stderr[-500:]
 
 
 @pytest.mark.slow
