@@ -225,18 +225,16 @@ def cmd_robofly(args) -> int:
             _progress(f"[flapsim robofly] stage {len(runs) + 1}/{len(robofly.STAGES)}: {name}", quiet)
             runs[name] = robofly.run(components=comps, kutta_fraction=kf, timing=args.timing, cycles=cycles,
                                      timestep=args.timestep, start_phase=args.start_phase)
-        record = None
-        if args.rrd:
-            _progress(f"[flapsim robofly] recording the full model (1/2 KJ) to {args.rrd}", quiet)
-            record = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
-                                 start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every,
-                                 rrd_strip_arrows=args.strip_arrows)
-        filmed = None
-        if args.video:
-            _progress(f"[flapsim robofly] filming the full model (1/2 KJ) to {args.video}", quiet)
-            filmed = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
-                                 start_phase=args.start_phase,
-                                 video={"path": args.video, "slowdown": args.video_slowdown})
+        record = filmed = None
+        if args.rrd or args.video:  # one more full-model run, recorded and/or filmed
+            _progress(f"[flapsim robofly] the full model (1/2 KJ) to {' and '.join(filter(None, (args.rrd, args.video)))}",
+                      quiet)
+            run = robofly.run(kutta_fraction=0.5, timing=args.timing, cycles=cycles, timestep=args.timestep,
+                              start_phase=args.start_phase, rrd=args.rrd, rrd_every=args.rrd_every,
+                              rrd_strip_arrows=args.strip_arrows,
+                              video={"path": args.video, "slowdown": args.video_slowdown} if args.video else None)
+            record = run if args.rrd else None
+            filmed = run if args.video else None
         fluid = None
         if args.compare == "mujoco-fluid":
             _progress("[flapsim robofly] MuJoCo's ellipsoid fluid model, same wing and kinematics", quiet)

@@ -153,8 +153,7 @@ class RoboflyRun:
             raise ValueError("phase_average needs at least one whole cycle")
         first = min(skip, k - 1)
         cycles = y[first * spc: k * spc].reshape(k - first, spc)
-        x = (np.asarray(self.t[:spc]) - self.t[0]) / (spc * (self.t[1] - self.t[0])) if spc > 1 else np.zeros(1)
-        return x, cycles.mean(axis=0), cycles.min(axis=0), cycles.max(axis=0), k - first
+        return np.arange(spc) / spc, cycles.mean(axis=0), cycles.min(axis=0), cycles.max(axis=0), k - first
 
     @property
     def cycle_mean_lift(self) -> float:
@@ -339,9 +338,9 @@ def run(
     if recorder is not None:
         if n >= spc:  # the paper's plot: one cycle, phase-averaged (RoboflyRun.phase_average), per component
             for what, total, parts in (("lift", out.lift, out.lift_by), ("drag", out.drag, out.drag_by)):
+                series = {**{c: parts[c] for c in cfg.components.enabled()}, "total": total}
                 x = out.phase_average(total)[0]
-                recorder.log_cycle(what, x / pat.frequency, {**{c: out.phase_average(parts[c])[1] for c in cfg.components.enabled()},
-                                                            "total": out.phase_average(total)[1]})
+                recorder.log_cycle(what, x / pat.frequency, {c: out.phase_average(y)[1] for c, y in series.items()})
         out.recorder_s = recorder.wall_s
         out.rrd_files = tuple(str(f) for f in recorder.paths)
         recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,

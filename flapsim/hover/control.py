@@ -171,12 +171,8 @@ class Sensors:
             if self._mocap_line:
                 due = min(due, self._mocap_line[0][0] + self.mocap_delay)
             return due
-        # (the same rules as _sampled's)
-        mocap_now = now >= self._next_mocap - 1e-12
-        nm = max(self._next_mocap + 1.0 / self.mocap_rate_hz, now) if mocap_now else self._next_mocap
-        ni = self._next_imu
-        if now >= ni - 1e-12 or self._gyro is None:
-            ni = max(ni + 1.0 / self.imu_rate_hz, now)
+        mocap_now, nm = _schedule(self._next_mocap, self.mocap_rate_hz, now)  # (the rule _sampled follows)
+        ni = _schedule(self._next_imu, self.imu_rate_hz, now, force=self._gyro is None)[1]
         due = min(nm, ni)
         for ts, _, _ in self._mocap_line:  # the first sample still in flight after this one's arrivals
             if ts > now - self.mocap_delay + 1e-12:
@@ -198,7 +194,8 @@ class Sensors:
         estimating = self.mocap_delay > 0 and self.mocap_rate_hz is not None
         arrived = []
         if self.mocap_rate_hz is not None:
-            if t >= self._next_mocap - 1e-12:
+            taken, after = _schedule(self._next_mocap, self.mocap_rate_hz, t)
+            if taken:
                 p = pos + (rng.normal(0.0, self.position_noise, 3) if self.position_noise else 0.0)
                 qn = quat
                 if self.attitude_noise:
@@ -207,18 +204,19 @@ class Sensors:
                     qn = np.zeros(4)
                     mujoco.mju_mulQuat(qn, quat, dq)
                 self._mocap_line.append((t, p, qn))
-                self._next_mocap = max(self._next_mocap + 1.0 / self.mocap_rate_hz, t)
+                self._next_mocap = after
             while self._mocap_line and self._mocap_line[0][0] <= t - self.mocap_delay + 1e-12:
                 ts, p, qn = self._mocap_line.popleft()
                 self._mocap = (p, qn)
                 arrived.append((ts, qn))
             pos, quat = self._mocap if self._mocap is not None else (pos, quat)
         if self.imu_rate_hz is not None:
-            if t >= self._next_imu - 1e-12 or self._gyro is None:
+            taken, after = _schedule(self._next_imu, self.imu_rate_hz, t, force=self._gyro is None)
+            if taken:
                 if estimating:
                     self._propagate(t, m.quaternion)  # with the sample held until now
                 self._gyro = gyro + self.gyro_bias + (rng.normal(0.0, self.gyro_noise, 3) if self.gyro_noise else 0.0)
-                self._next_imu = max(self._next_imu + 1.0 / self.imu_rate_hz, t)
+                self._next_imu = after
             gyro = self._gyro
         if estimating:
             if self.imu_rate_hz is None:  # a gyro read every step: the estimate moves every step
@@ -304,6 +302,14 @@ class Sensors:
         if self.mocap_delay > 0:
             pos = pos + vel * self.mocap_delay  # the late position carried forward by its velocity
         return Reading(tm, pos, vel, R, gyro)
+
+
+def _schedule(due: float, rate_hz: float, t: float, force: bool = False) -> tuple[bool, float]:
+    """A channel sampled at ``rate_hz`` whose next sample is due at ``due``: whether it samples at time ``t``
+    (or ``force``), and when it is next due after that (s)."""
+    if force or t >= due - 1e-12:
+        return True, max(due + 1.0 / rate_hz, t)
+    return False, due
 
 
 def _axis_angle(v):

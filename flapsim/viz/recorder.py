@@ -35,9 +35,9 @@ this recording writes replaces the file of its name.
 
 from __future__ import annotations
 
-import glob
 import json
 import math
+import re
 import time
 from pathlib import Path
 
@@ -152,10 +152,9 @@ class RerunRecorder:
         #: Every file of this recording, in order: :attr:`path`, then the segments it went on in.
         self.paths = [self.path]
         self.segment_rows = None if segment_rows is None else int(segment_rows)
-        self._segment_logged = 0  # logged steps flushed into the current file
-        stale = sorted(str(f) for f in self.path.parent.glob(f"{glob.escape(self.path.stem)}-[0-9][0-9][0-9]*"
-                                                             f"{glob.escape(self.path.suffix)}")
-                       if f.stem[len(self.path.stem) + 1:].isascii() and f.stem[len(self.path.stem) + 1:].isdigit())
+        named = re.compile(rf"{re.escape(self.path.stem)}-[0-9]{{3,}}{re.escape(self.path.suffix)}")  # a segment's
+        stale = sorted(str(f) for f in self.path.parent.iterdir() if named.fullmatch(f.name)) \
+            if self.path.parent.is_dir() else []
         if stale:  # (not removed: they may be the user's own files; a segment this recording writes replaces one)
             import warnings
 
@@ -213,7 +212,7 @@ class RerunRecorder:
         self._log_info()
         self.rec.send_property("flapsim", self.rr.AnyValues(**{k: json.dumps(v, default=str)
                                                              for k, v in self._info.items()}))
-        self._segment_logged = 0
+        self._segment_logged = 0  # logged steps flushed into this file
 
     def _next_segment(self) -> None:
         k = len(self.paths) + 1
