@@ -99,10 +99,30 @@ def test_one_sample_standing_for_k_steps_is_k_samples_of_a_held_value():
 def test_sampled_sensors_say_when_they_next_sample_and_ideal_ones_that_they_sample_every_step():
     s = Sensors.robot(seed=0)
     assert Sensors.ideal().next_due() is None
-    assert s.next_due() == 0.0
+    assert s.next_due() == pytest.approx(0.0, abs=1e-5)  # (less the schedule's tolerance, 1e-3 of a period)
+    assert s.next_due() <= 0.0
     for t, _, _ in _stream(s, 0.0012):
         pass
-    assert s.next_due() == pytest.approx(0.002, abs=1e-9)  # the IMU's next 1 kHz sample after 0.0011 s
+    assert s.next_due() == pytest.approx(0.002, abs=2e-6)  # the IMU's next 1 kHz sample after 0.0011 s
+    assert s.next_due() <= 0.002
+
+
+def test_samples_stay_on_the_step_grid_over_long_runs():
+    """MuJoCo's clock adds the step at every step and the sample clocks add their periods: after about a second
+    the two drift apart by more than 1e-12 s (quadratically after), and a sample due at a step slipped to the
+    next one (a 10-step native stretch then split in two).  Clocked as MuJoCo's over 30 s of 0.1 ms steps, the
+    1 kHz IMU and the 200 Hz motion capture sample at every 10th and 50th step, and never in between."""
+    from flapsim.hover.control import _schedule
+
+    t, imu, mocap = 0.0, 0.0, 0.0
+    for i in range(300_000):
+        taken, after = _schedule(imu, 1000.0, t)
+        assert taken == (i % 10 == 0), (i, t, imu)
+        imu = after if taken else imu
+        taken, after = _schedule(mocap, 200.0, t)
+        assert taken == (i % 50 == 0), (i, t, mocap)
+        mocap = after if taken else mocap
+        t += H  # (as mj_step: time += timestep)
 
 
 def test_the_next_due_time_after_a_sample_is_what_the_sensors_say_once_it_is_in():
@@ -129,7 +149,7 @@ def test_the_estimated_attitude_changes_only_at_the_imu_samples_and_mocap_arriva
     prev, due = None, None
     for t, _, m in _stream(s, 0.1, omega=np.array([2.0, -1.0, 0.5])):
         if prev is not None and not np.array_equal(m.quaternion, prev):
-            assert t == pytest.approx(due, abs=1e-9), t  # a change only at a due time
+            assert due <= t < due + H, t  # a change only at the first step at or past a due time
         prev, due = m.quaternion, s.next_due()
 
 

@@ -166,18 +166,20 @@ class Sensors:
         that sample is in), so that a runner can fly the whole stretch up to it at once."""
         if self.mocap_rate_hz is None or self.imu_rate_hz is None:
             return None
+        # (each time less its channel's tolerance: the earliest step start at which _sampled takes it)
+        tm, ti = _tol(self.mocap_rate_hz), _tol(self.imu_rate_hz)
         if now is None:
-            due = min(self._next_mocap, self._next_imu)
+            due = min(self._next_mocap - tm, self._next_imu - ti)
             if self._mocap_line:
-                due = min(due, self._mocap_line[0][0] + self.mocap_delay)
+                due = min(due, self._mocap_line[0][0] + self.mocap_delay - tm)
             return due
         mocap_now, nm = _schedule(self._next_mocap, self.mocap_rate_hz, now)  # (the rule _sampled follows)
         ni = _schedule(self._next_imu, self.imu_rate_hz, now, force=self._gyro is None)[1]
-        due = min(nm, ni)
+        due = min(nm - tm, ni - ti)
         for ts, _, _ in self._mocap_line:  # the first sample still in flight after this one's arrivals
-            if ts > now - self.mocap_delay + 1e-12:
-                return min(due, ts + self.mocap_delay)
-        return min(due, now + self.mocap_delay) if mocap_now else due
+            if ts > now - self.mocap_delay + tm:
+                return min(due, ts + self.mocap_delay - tm)
+        return min(due, now + self.mocap_delay - tm) if mocap_now else due
 
     #: Gain of the attitude estimator's correction towards each (late) motion-capture sample: with 200 Hz
     #: samples a time constant of about 0.1 s.
@@ -205,7 +207,7 @@ class Sensors:
                     mujoco.mju_mulQuat(qn, quat, dq)
                 self._mocap_line.append((t, p, qn))
                 self._next_mocap = after
-            while self._mocap_line and self._mocap_line[0][0] <= t - self.mocap_delay + 1e-12:
+            while self._mocap_line and self._mocap_line[0][0] <= t - self.mocap_delay + _tol(self.mocap_rate_hz):
                 ts, p, qn = self._mocap_line.popleft()
                 self._mocap = (p, qn)
                 arrived.append((ts, qn))
@@ -304,10 +306,22 @@ class Sensors:
         return Reading(tm, pos, vel, R, gyro)
 
 
+#: Two times closer than this fraction of a channel's sample period are the same instant for its schedule.
+#: The simulation clock adds its step at every step and the sample clocks add their periods, so the two drift
+#: apart by round-off that grows with run length (about 4e-11 s after 6 s of 0.1 ms steps, quadratically
+#: after): an absolute 1e-12 s let a sample due at a step slip to the next step after about a second.
+SAMPLE_TOL = 1e-3
+
+
+def _tol(rate_hz: float) -> float:
+    """The schedule's tolerance for a channel sampled at ``rate_hz`` (s): :data:`SAMPLE_TOL` of its period."""
+    return SAMPLE_TOL / rate_hz
+
+
 def _schedule(due: float, rate_hz: float, t: float, force: bool = False) -> tuple[bool, float]:
     """A channel sampled at ``rate_hz`` whose next sample is due at ``due``: whether it samples at time ``t``
     (or ``force``), and when it is next due after that (s)."""
-    if force or t >= due - 1e-12:
+    if force or t >= due - _tol(rate_hz):
         return True, max(due + 1.0 / rate_hz, t)
     return False, due
 
