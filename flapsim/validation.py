@@ -36,10 +36,20 @@ def sane_dickinson_fit(alpha_deg: float) -> tuple[float, float]:
             1.92 - 1.55 * math.cos(math.radians(2.04 * a - 9.82)))
 
 
-def _periodic(progress, label, **kwargs) -> dict:
+def _periodic(progress, label, *, may_drift: bool = False, **kwargs) -> dict:
+    """One case flown to its periodic state.  ``may_drift``: a case whose wake is known not to settle (the
+    first round's, tests/test_wake_periodic.py) is flown for the most cycles a periodic run may take and its
+    last cycle reported, with ``converged_after_cycles`` None, instead of failing the table."""
     if progress:
         progress(f"[flapsim robofly] {label}")
-    r = rf.run(kutta_fraction=KF, cycles=None, **kwargs)
+    try:
+        r = rf.run(kutta_fraction=KF, cycles=None, **kwargs)
+    except rf.NotPeriodicError:
+        if not may_drift:
+            raise
+        r = rf.run(kutta_fraction=KF, cycles=rf.MAX_CYCLES, **kwargs)
+        return {"case": label, "lift_N": r.cycle_mean_lift, "drag_N": r.cycle_mean_drag,
+                "converged_after_cycles": None, "cycles": rf.MAX_CYCLES}
     return {"case": label, "lift_N": r.cycle_mean_lift, "drag_N": r.cycle_mean_drag,
             "converged_after_cycles": r.converged_after}
 
@@ -111,8 +121,8 @@ def sensitivity(progress=None) -> dict:
     base = _periodic(progress, "default")
     rows = [dict(base, input="default", value="drosophila; K 0.95; flip 0.1, -0.1; 0.06 m")]
 
-    def add(inp, value, **kw):
-        r = _periodic(progress, f"{inp} = {value}", **kw)
+    def add(inp, value, may_drift=False, **kw):
+        r = _periodic(progress, f"{inp} = {value}", may_drift=may_drift, **kw)
         r.update(input=inp, value=value, lift_change=r["lift_N"] / base["lift_N"] - 1.0,
                  drag_change=r["drag_N"] / base["drag_N"] - 1.0)
         rows.append(r)
@@ -138,7 +148,7 @@ def sensitivity(progress=None) -> dict:
     add("filament descent", "eq. (118) from the model's lift",
         config=AeroConfig(kutta_fraction=KF, descent=Descent.MOMENTUM))
     add("wake", "the paper's literal one-way wake", config=AeroConfig.paper_literal(kutta_fraction=KF))
-    add("wake", "first round: wakeless shedding, eq. (118)",
+    add("wake", "first round: wakeless shedding, eq. (118)", may_drift=True,
         config=AeroConfig(kutta_fraction=KF, shedding=Shedding.QUASI_STEADY, descent=Descent.MOMENTUM))
     return {"rows": rows}
 
@@ -175,5 +185,7 @@ def format_table(table: dict) -> str:
         for r in table["rows"]:
             lc = f"{100 * r['lift_change']:+.1f}%" if "lift_change" in r else ""
             dc = f"{100 * r['drag_change']:+.1f}%" if "drag_change" in r else ""
-            out.append(f"{r['input']:<24}{r['value']:<46}{r['lift_N']:8.3f}{lc:>8}{r['drag_N']:8.3f}{dc:>8}")
+            out.append(f"{r['input']:<24}{r['value']:<46}{r['lift_N']:8.3f}{lc:>8}{r['drag_N']:8.3f}{dc:>8}"
+                       + ("" if r.get("converged_after_cycles", 0) is not None
+                          else f"   still drifting: cycle {r['cycles']} of {r['cycles']}"))
     return "\n".join(out)

@@ -39,3 +39,30 @@ def test_sweep_every_case_periodic_and_measurements_only_where_published(capsys)
     assert large["lift_N"] > small["lift_N"] > 0  # more stroke, more lift
     rev = {r["alpha_deg"]: r for r in table["revolving"]}
     assert rev[0]["C_L"] == pytest.approx(0.0, abs=1e-9) and abs(rev[90]["C_L"]) < 1e-6
+
+
+def test_a_sensitivity_case_whose_wake_drifts_is_reported_as_drifting_not_a_failed_table(monkeypatch):
+    """The first round's wake never settles (tests/test_wake_periodic.py): its row is its 40th cycle, marked
+    so, and any other case that does not settle still fails with the named error."""
+    import types
+
+    from flapsim import robofly as rf
+    from flapsim import validation
+
+    calls = []
+
+    def fake_run(cycles=None, **kw):
+        calls.append(cycles)
+        if cycles is None:
+            raise rf.NotPeriodicError("did not settle")
+        return types.SimpleNamespace(cycle_mean_lift=0.1, cycle_mean_drag=0.2)
+
+    monkeypatch.setattr(rf, "run", fake_run)
+    row = validation._periodic(None, "x", may_drift=True)
+    assert calls == [None, rf.MAX_CYCLES]
+    assert row["converged_after_cycles"] is None and row["lift_N"] == 0.1
+    text = validation.format_table({"rows": [dict(row, input="wake", value="first round", lift_change=0.0,
+                                                  drag_change=0.0)]})
+    assert "still drifting: cycle 40 of 40" in text
+    with pytest.raises(rf.NotPeriodicError):
+        validation._periodic(None, "y")

@@ -116,12 +116,22 @@ def _bin(bx, bg, L, m, n, g_out, x_out):
         wa = np.zeros(m)
         wx = np.zeros(m)
         for e in range(L):
-            k = int((bx[e, i] - lo) / width * m)
-            k = min(max(k, 0), m - 1)
-            g_out[k, i] += bg[e, i]
+            u = (bx[e, i] - lo) / width * m - 0.5  # in bins from the first bin's centre
+            if u <= 0.0:
+                k, f = 0, 0.0
+            elif u >= m - 1:
+                k, f = m - 1, 0.0
+            else:
+                k = int(u)
+                f = u - k
             ag = abs(bg[e, i])
-            wa[k] += ag
-            wx[k] += ag * bx[e, i]
+            g_out[k, i] += (1.0 - f) * bg[e, i]
+            wa[k] += (1.0 - f) * ag
+            wx[k] += (1.0 - f) * ag * bx[e, i]
+            if f > 0.0:
+                g_out[k + 1, i] += f * bg[e, i]
+                wa[k + 1] += f * ag
+                wx[k + 1] += f * ag * bx[e, i]
         for k in range(m):
             if wa[k] > 0.0:
                 x_out[k, i] = wx[k] / wa[k]

@@ -158,16 +158,30 @@ class SecondaryWake:
         self._len = i + 1
 
     def _bin(self, L: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """Merge the first ``L`` buffered events of every strip into ``m`` bins along X."""
+        """Merge the first ``L`` buffered events of every strip into ``m`` bins along X.
+
+        Each event is shared between the two bins whose centres it lies between, in proportion to its
+        distance from each (linear, "cloud-in-cell" deposition; beyond the end centres it goes to the end bin).
+        The bins' circulations and centroids are then continuous functions of the events' positions: with the
+        nearest bin instead, an event crossing a bin boundary moved its whole circulation by a bin width, and
+        the simulation's state after a few wingbeats jumped as its start moved (a finite-difference
+        derivative or a shooting trim saw the jumps)."""
         bx, bg = self._bx[:L], self._bg[:L]
         lo, hi = bx.min(axis=0), bx.max(axis=0)
         width = np.where(hi - lo > 0.0, hi - lo, 1.0)
-        idx = np.clip(((bx - lo) / width * m).astype(np.int64), 0, m - 1)
-        flat = idx + m * np.arange(self.n)[None, :]
+        u = (bx - lo) / width * m - 0.5  # in bins from the first bin's centre
+        inside = (u > 0.0) & (u < m - 1)
+        k = np.where(u <= 0.0, 0, np.where(u >= m - 1, m - 1, np.floor(np.where(inside, u, 0.0)).astype(np.int64)))
+        f = np.where(inside, u - k, 0.0)  # the share of the next bin
+        k1 = np.minimum(k + 1, m - 1)
+        col = m * np.arange(self.n)[None, :]
+        flat = np.concatenate([(k + col).ravel(), (k1 + col).ravel()])
+        share = np.concatenate([(1.0 - f).ravel(), f.ravel()])
+        ag = np.abs(bg).ravel()
         size = m * self.n
-        g = np.bincount(flat.ravel(), weights=bg.ravel(), minlength=size)
-        wa = np.bincount(flat.ravel(), weights=np.abs(bg).ravel(), minlength=size)
-        wx = np.bincount(flat.ravel(), weights=(np.abs(bg) * bx).ravel(), minlength=size)
+        g = np.bincount(flat, weights=share * np.tile(bg.ravel(), 2), minlength=size)
+        wa = np.bincount(flat, weights=share * np.tile(ag, 2), minlength=size)
+        wx = np.bincount(flat, weights=share * np.tile(ag * bx.ravel(), 2), minlength=size)
         centre = (lo[None, :] + (np.arange(m)[:, None] + 0.5) * (hi - lo)[None, :] / m).T.ravel()
         xm = np.where(wa > 0.0, wx / np.where(wa > 0.0, wa, 1.0), centre)
         return g.reshape(self.n, m).T, xm.reshape(self.n, m).T

@@ -14,11 +14,20 @@ to an attitude.  From there the robot flies on as the free robot does: with the 
 deg and its velocity changes by 9.5 mm/s in four wingbeats, where after the held-body release it tips by 22 deg
 and its velocity changes by 122 mm/s.
 
-It is a state on the closed-loop motion, not an exact periodic orbit: a shooting trim (Newton's method on the
-body's state and the command, over one and two wingbeats) found none to shoot for with the default
-self-induced descent, whose wingbeat-to-wingbeat pattern is irregular at about 1 mm/s and 1 mrad (see the
-README).  The robot variant only (its voltage drive has no memory beyond the command; the servo variants'
-wingbeat pattern latches and blends its commands).
+It is a state on the closed-loop motion, not an exact periodic orbit.  What a shooting trim meets (scratch
+scripts, Newton's method with finite-difference Jacobians; the figures are in the project's issue tracker):
+
+* one wingbeat is 294.12 steps of 0.1 ms, so the simulation's own period is 17 wingbeats (5000 steps);
+* over one wingbeat (294 steps), Newton on the body's state and the four inputs converges quadratically to
+  1e-12, but that is not an orbit of the stepped simulation;
+* over 17 wingbeats the frozen robot diverges (pitch doubling 0.21 s): from the settled state, its body
+  rates change by 1.4 rad/s, and Newton with backtracking, on the body and the inputs (12 unknowns) or with
+  the wings' joints too (20), stalled at residuals of 0.02-0.3;
+* the pitch stops engage on MuJoCo's steps: a start pitched 3e-4 rad more made the body's pitch rate five
+  wingbeats later jump by 0.15 rad/s where one step's contact moved.
+
+The robot variant only (its voltage drive has no memory beyond the command; the servo variants' wingbeat
+pattern latches and blends its commands).
 """
 
 from __future__ import annotations
