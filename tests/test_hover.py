@@ -248,11 +248,11 @@ def test_open_loop_hover_diverges_in_pitch(flown):
 
 
 @pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR the robot does not swing with its "
-                   "linear model's unstable longitudinal mode (period 0.81 s): at seed 0 it rolls over (log-linear "
-                   "doubling 0.88 s), at seed 1 it turns away in yaw, at seed 2 it tips over in pitch in one go (0.30 "
-                   "s): the frozen "
+                   "linear model's unstable longitudinal mode (period 0.80 s): at seed 0 it tips over in pitch "
+                   "(log-linear doubling 0.30 s), at seed 1 it turns away in yaw (0.25 s), at seed 2 it tips over in "
+                   "pitch in one go (0.15 s): the frozen "
                    "command is not on an exact periodic orbit; open in issue 12's shooting trim (frozen from the "
-                   "orbit start its growth rate is the mode's: tests/test_orbit.py)")
+                   "orbit start it swings with the mode's period: tests/test_orbit.py)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(

@@ -350,8 +350,8 @@ def fold_negative(M: np.ndarray) -> tuple[np.ndarray, list]:
     """``M`` with each real eigenvalue <= 0 replaced by its magnitude, and the values replaced.
 
     A map's real negative multiplier has no real generator: the deviation flips sign every sample.  The
-    robot's one-wingbeat map has one (its yaw rate, -0.34 per wingbeat, measured with the reversal placed
-    within the step: a yaw-rate deviation is gone within about a wingbeat and comes back reversed).  Folded to its
+    robot's one-wingbeat map has one (its yaw rate, -0.25 per wingbeat, measured with the reversal placed
+    within the step and the filament merge linear: a yaw-rate deviation is gone within about a wingbeat and comes back reversed).  Folded to its
     magnitude it becomes a subsidence that decays as fast per wingbeat, which is what a controller that
     acts once per wingbeat or slower sees of it; the rest of the map is unchanged.
 
