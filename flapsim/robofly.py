@@ -38,6 +38,7 @@ PAPER_WINDOW_CYCLES = 4  # the paper's data: 8 strokes in 4 cycles (Section 9.1)
 #: from one cycle to the next, twice running (fraction of max(|mean|, 0.1 x the cycle's RMS)).
 PERIODIC_TOLERANCE = 0.005
 MAX_CYCLES = 40
+_KUSSNER = COMPONENT_NAMES.index("kussner")  # (its row in the per-component arrays)
 
 
 class RoboflyError(RuntimeError):
@@ -284,8 +285,10 @@ def run(
     n = spc * max_cycles if converge else int(round(cycles / pat.frequency / h))
     t_out = np.empty(n)
     lift, drag = np.empty(n), np.empty(n)
-    lift_by = {c: np.empty(n) for c in COMPONENT_NAMES}
-    drag_by = {c: np.empty(n) for c in COMPONENT_NAMES}
+    # one array per quantity, a row per component (the loop writes a column a step); the dicts hold the rows
+    by = np.empty((2, len(COMPONENT_NAMES), n))
+    lift_by = {c: by[0, k] for k, c in enumerate(COMPONENT_NAMES)}
+    drag_by = {c: by[1, k] for k, c in enumerate(COMPONENT_NAMES)}
     worst = 0.0
     wall0 = time.perf_counter()
     converged_after = None
@@ -293,13 +296,13 @@ def run(
     try:
         if not converge:
             worst = _loop(0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag,
-                          lift_by, drag_by, log)
+                          by, log)
             _check_diverged(data, lift, drag, n)
         else:
             calm = 0
             for k in range(max_cycles):
                 worst = max(worst, _loop(k * spc, (k + 1) * spc, data, model, drive, pat, aero, recorder, probe,
-                                         wing_body, t_out, lift, drag, lift_by, drag_by, log))
+                                         wing_body, t_out, lift, drag, by, log))
                 _check_diverged(data, lift, drag, (k + 1) * spc)
                 if k >= 1:
                     calm = calm + 1 if _settled(lift, drag, k, spc, tolerance) else 0
@@ -407,8 +410,10 @@ class WakeLog:
         self._n += 1
 
 
-def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, lift_by, drag_by,
-          log=None):
+def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_out, lift, drag, by, log=None):
+    """Fly steps i0..n-1, writing each step's lift and drag (N) into ``lift``, ``drag`` and, per component
+    (rows in COMPONENT_NAMES order), into ``by[0]`` (lift) and ``by[1]`` (drag); returns the servos' worst
+    tracking error (rad)."""
     worst = 0.0
     adrs = drive.qpos_addresses()
     for i in range(i0, n):
@@ -423,13 +428,13 @@ def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_ou
             up, H = ws.up, ws.stroke_dir
             sgn = -1.0 if data.qvel[0] < 0.0 else 1.0
             vec = ws.component_forces()
-            lv, dv = vec @ up, -(vec @ H) * sgn
-            for k, c in enumerate(COMPONENT_NAMES):
-                lift_by[c][i], drag_by[c][i] = lv[k], dv[k]
-            lift[i] = float(ws.force @ up)
-            drag[i] = -float(ws.force @ H) * sgn
+            by[0, :, i] = vec @ up
+            by[1, :, i] = -(vec @ H) * sgn
+            F = ws.force
+            lift[i] = float(F @ up)
+            drag[i] = -float(F @ H) * sgn
             if log is not None:
-                log.step(lift_by["kussner"][i])
+                log.step(by[0, _KUSSNER, i])
         else:
             mujoco.mj_forward(model, data)
             F = probe.force(data)

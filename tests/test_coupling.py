@@ -86,6 +86,23 @@ def _strip_wrench_reference(ws, xipos):
     return force, torque
 
 
+def test_component_forces_from_the_step_arrays_are_the_loads_components_and_sum_to_the_force():
+    """WingState.component_forces reads the last step's arrays as they are (Robofly's per-step traces); each
+    row must be that component's force from the copied WingLoads, and the rows must add up to the force."""
+    m = load()
+    aero = Aerodynamics(m)
+    d = mujoco.MjData(m)
+    for t in (0.7, 2.1, 3.3):
+        set_pose(m, d, t)
+        aero.apply(d)
+        ws = aero.wing("robofly")
+        fast = ws.component_forces()
+        arr = ws.loads.array
+        slow = [arr[k, 0].sum() * ws.normal - arr[k, 1].sum() * ws.chord for k in range(arr.shape[0])]
+        np.testing.assert_allclose(fast, slow, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(fast.sum(axis=0), ws.force, rtol=1e-12, atol=1e-12)
+
+
 def test_wrench_is_moved_to_the_centre_of_mass():
     m = load()
     aero = Aerodynamics(m)

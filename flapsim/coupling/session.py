@@ -189,9 +189,14 @@ class WingState:
         return F_N[:, None] * self._vec[0][None, :] - F_P[:, None] * self._vec[1][None, :]
 
     def component_forces(self) -> np.ndarray:
-        """World force of every component (in COMPONENT_NAMES order) on the whole wing, N, shape (6, 3)."""
-        arr = self.loads.array
-        return arr[:, 0].sum(axis=1)[:, None] * self._vec[0] - arr[:, 1].sum(axis=1)[:, None] * self._vec[1]
+        """World force of every component (in COMPONENT_NAMES order) on the whole wing, N, shape (6, 3).
+
+        Read from the last step's arrays as they are (:attr:`loads` would copy them into a WingLoads)."""
+        arr = self._arrays[0] if self._stepped else None
+        if arr is None:
+            arr = self.loads.array
+        sums = arr[:, :2].sum(axis=2)  # (F_N, F_P) of each component, summed over the strips
+        return sums[:, 0, None] * self._vec[0] - sums[:, 1, None] * self._vec[1]
 
 
 class _Wing:
