@@ -86,15 +86,21 @@ def _strip_wrench_reference(ws, xipos):
     return force, torque
 
 
-def test_component_forces_from_the_step_arrays_are_the_loads_components_and_sum_to_the_force():
-    """WingState.component_forces reads the last step's arrays as they are (Robofly's per-step traces); each
-    row must be that component's force from the copied WingLoads, and the rows must add up to the force."""
+def _applied_at(times):
+    """Robofly's wing posed (set_pose) and its loads applied at each of ``times``: yields (model, data, aero)."""
     m = load()
     aero = Aerodynamics(m)
     d = mujoco.MjData(m)
-    for t in (0.7, 2.1, 3.3):
+    for t in times:
         set_pose(m, d, t)
         aero.apply(d)
+        yield m, d, aero
+
+
+def test_component_forces_from_the_step_arrays_are_the_loads_components_and_sum_to_the_force():
+    """WingState.component_forces reads the last step's arrays as they are (Robofly's per-step traces); each
+    row must be that component's force from the copied WingLoads, and the rows must add up to the force."""
+    for m, d, aero in _applied_at((0.7, 2.1, 3.3)):
         ws = aero.wing("robofly")
         fast = ws.component_forces()
         arr = ws.loads.array
@@ -104,12 +110,8 @@ def test_component_forces_from_the_step_arrays_are_the_loads_components_and_sum_
 
 
 def test_wrench_is_moved_to_the_centre_of_mass():
-    m = load()
-    aero = Aerodynamics(m)
-    d = mujoco.MjData(m)
-    for t in (0.7, 2.1, 3.3):
-        set_pose(m, d, t)
-        aero.apply(d)
+    for m, d, aero in _applied_at((0.7, 2.1, 3.3)):
+        pass
     ws = aero.wing("robofly")
     b = m.body("wing").id
     force, torque = _strip_wrench_reference(ws, d.xipos[b])
