@@ -335,3 +335,34 @@ def test_a_robofly_recording_holds_its_phase_averaged_cycle_on_a_timeline_of_its
     x, mean, *_ = run.phase_average(run.lift)
     np.testing.assert_allclose(t, x / robofly.FREQUENCY_HZ, atol=1e-9)
     np.testing.assert_allclose(rows[:, -1], mean, rtol=1e-12)  # the total, last of the series
+
+
+def test_the_vehicle_panels_legends_sit_at_the_settled_end(tmp_path):
+    """The caller's extra panels (the vehicle's position, error, attitude, command) put their legend top right,
+    over the settled end of the run; the wings' own plots keep Rerun's default place."""
+    import rerun.blueprint as rrb
+
+    from flapsim.viz import RerunRecorder
+    from flapsim.viz.recorder import EXTRA_LEGEND
+
+    m, d, aero = _robofly()
+    rec = RerunRecorder(tmp_path / "x.rrd", aero, batch=100, extra_views={"position (m)": ["position_m"]})
+    try:
+        views = []
+
+        def walk(node):
+            if isinstance(node, rrb.TimeSeriesView):
+                views.append(node)
+            for child in getattr(node, "contents", None) or []:
+                if not isinstance(child, str):
+                    walk(child)
+
+        walk(rec._blueprint(rrb).root_container)
+    finally:
+        rec.close()
+    extra = [v for v in views if v.origin == "/plots/extra"]
+    others = [v for v in views if v.origin != "/plots/extra"]
+    assert len(extra) == 1 and others
+    corner = getattr(rrb.Corner2D, EXTRA_LEGEND).value
+    assert extra[0].properties["PlotLegend"].corner.as_arrow_array().to_pylist() == [corner]
+    assert all("PlotLegend" not in v.properties for v in others)

@@ -63,6 +63,11 @@ COLORS = {
 }
 
 
+#: Where the legend of a caller's extra panel sits (``rerun.blueprint.Corner2D``): a vehicle's short panels
+#: (position, error, attitude, command) change most at the start of a run and settle after, so the legend
+#: covers the settled end (at Rerun's default place, the left, it hid the climb and the recovery).
+EXTRA_LEGEND = "RightTop"
+
 #: The wake states plotted per wing (``plots/<wing>/wake/<state>``), each in its own unit.
 WAKE_STATES = (("downwash", "downwash u_i (m/s)"), ("distance", "distance since reversal s (semichords)"),
                ("strokes", "strokes shed (count)"))
@@ -250,7 +255,9 @@ class RerunRecorder:
                                             name="wing angles (deg)"))
             for title, extras in self.extra_views.items():
                 vehicle.append(rrb.TimeSeriesView(origin="/plots/extra", name=title,
-                                                  contents=[f"/plots/extra/{e}" for e in extras]))
+                                                  contents=[f"/plots/extra/{e}" for e in extras],
+                                                  plot_legend=rrb.PlotLegend(corner=getattr(rrb.Corner2D,
+                                                                                            EXTRA_LEGEND))))
         else:
             plots.append(rrb.TimeSeriesView(origin="/plots", contents=[f"/plots/{n}/angles" for n in names]
                                             + ["/plots/extra/**"], name="angles (deg) and commands"))
