@@ -187,5 +187,5 @@ def format_table(table: dict) -> str:
             dc = f"{100 * r['drag_change']:+.1f}%" if "drag_change" in r else ""
             out.append(f"{r['input']:<24}{r['value']:<46}{r['lift_N']:8.3f}{lc:>8}{r['drag_N']:8.3f}{dc:>8}"
                        + ("" if r.get("converged_after_cycles", 0) is not None
-                          else f"   still drifting: cycle {r['cycles']} of {r['cycles']}"))
+                          else f"   still drifting: its {r['cycles']}th (last) cycle"))
     return "\n".join(out)

@@ -177,7 +177,7 @@ def test_the_robot_task_starts_on_its_orbit_at_t_0():
     for _ in range(n):
         v.step()
     # (not to round-off: dm_control's step differs from a plain mj_step loop; from the held-body release the
-    # body would be pitched by the trim's -6.2 deg, 0.05 in the quaternion)
+    # body would be pitched by the trim's -6.1 deg, 0.05 in the quaternion)
     np.testing.assert_allclose(env.physics.data.qpos[:3], v.data.qpos[:3], atol=2e-5)
     np.testing.assert_allclose(env.physics.data.qpos[3:7], v.data.qpos[3:7], atol=1e-3)
     with pytest.raises(ValueError, match="start_on_orbit"):

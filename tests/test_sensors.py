@@ -108,9 +108,9 @@ def test_sampled_sensors_say_when_they_next_sample_and_ideal_ones_that_they_samp
 
 
 def test_samples_stay_on_the_step_grid_over_long_runs():
-    """MuJoCo's clock adds the step at every step and the sample clocks add their periods: after about a second
-    the two drift apart by more than 1e-12 s (quadratically after), and a sample due at a step slipped to the
-    next one (a 10-step native stretch then split in two).  Clocked as MuJoCo's over 30 s of 0.1 ms steps, the
+    """MuJoCo's clock adds the step at every step and the sample clocks add their periods: the two drift apart
+    with the clock (from 0: past 1e-12 s at about 6 s; a robot's run starts from its orbit's clock, some 3 s),
+    and a sample due at a step slipped to the next one (a 10-step native stretch then split in two).  Clocked as MuJoCo's over 30 s of 0.1 ms steps, the
     1 kHz IMU and the 200 Hz motion capture sample at every 10th and 50th step, and never in between."""
     from flapsim.hover.control import _schedule
 

@@ -63,6 +63,6 @@ def test_a_sensitivity_case_whose_wake_drifts_is_reported_as_drifting_not_a_fail
     assert row["converged_after_cycles"] is None and row["lift_N"] == 0.1
     text = validation.format_table({"rows": [dict(row, input="wake", value="first round", lift_change=0.0,
                                                   drag_change=0.0)]})
-    assert "still drifting: cycle 40 of 40" in text
+    assert "still drifting: its 40th (last) cycle" in text
     with pytest.raises(rf.NotPeriodicError):
         validation._periodic(None, "y")

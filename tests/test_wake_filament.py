@@ -1,7 +1,7 @@
 """The returning-wake filament: a stroke's shed events merged into point vortices (flapsim.aero.wake).
 
-Each event is shared between the two nearest bin centres in proportion to its distance from each, so that the
-filament is a continuous function of where the vorticity was shed."""
+Each event is shared between the two nearest bin centres, the nearer taking the larger share linearly (1 at a
+centre, 1/2 midway), so that the filament is a continuous function of where the vorticity was shed."""
 
 import numpy as np
 import pytest
@@ -80,5 +80,5 @@ def test_the_compiled_merge_is_the_reference_merge():
             G, X = w._bin(len(x), m)
             Gc, Xc = np.empty((m, N_STRIPS)), np.empty((m, N_STRIPS))
             compiled._bin(w._bx, w._bg, len(x), m, N_STRIPS, Gc, Xc)
-            np.testing.assert_allclose(Gc, G, rtol=0, atol=1e-18)
+            np.testing.assert_allclose(Gc, G, rtol=1e-14, atol=1e-18)  # (the two sum the shares in other orders)
             np.testing.assert_allclose(Xc, X, rtol=1e-13, atol=1e-18)

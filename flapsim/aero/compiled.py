@@ -117,13 +117,13 @@ def _bin(bx, bg, L, m, n, g_out, x_out):
         wx = np.zeros(m)
         for e in range(L):
             u = (bx[e, i] - lo) / width * m - 0.5  # in bins from the first bin's centre
-            if u <= 0.0:
-                k, f = 0, 0.0
-            elif u >= m - 1:
-                k, f = m - 1, 0.0
-            else:
+            if 0.0 < u < m - 1:
                 k = int(u)
                 f = u - k
+            elif u >= m - 1:
+                k, f = m - 1, 0.0
+            else:  # before the first centre (or not a number: bin 0, as the reference merge does)
+                k, f = 0, 0.0
             ag = abs(bg[e, i])
             g_out[k, i] += (1.0 - f) * bg[e, i]
             wa[k] += (1.0 - f) * ag

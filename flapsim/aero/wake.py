@@ -160,8 +160,9 @@ class SecondaryWake:
     def _bin(self, L: int, m: int) -> tuple[np.ndarray, np.ndarray]:
         """Merge the first ``L`` buffered events of every strip into ``m`` bins along X.
 
-        Each event is shared between the two bins whose centres it lies between, in proportion to its
-        distance from each (linear, "cloud-in-cell" deposition; beyond the end centres it goes to the end bin).
+        Each event is shared between the two bins whose centres it lies between, the nearer centre taking the
+        larger share, linearly (1 at a centre, 1/2 midway: "cloud-in-cell" deposition; beyond the end centres
+        it goes to the end bin).
         The bins' circulations and centroids are then continuous functions of the events' positions: with the
         nearest bin instead, an event crossing a bin boundary moved its whole circulation by a bin width, and
         the simulation's state after a few wingbeats jumped as its start moved (a finite-difference

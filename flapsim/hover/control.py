@@ -179,7 +179,8 @@ class Sensors:
         for ts, _, _ in self._mocap_line:  # the first sample still in flight after this one's arrivals
             if ts > now - self.mocap_delay + tm:
                 return min(due, ts + self.mocap_delay - tm)
-        return min(due, now + self.mocap_delay - tm) if mocap_now else due
+        # (a delay within the tolerance: the sample arrives in the same call, nothing more to wait for)
+        return min(due, now + self.mocap_delay - tm) if mocap_now and self.mocap_delay > tm else due
 
     #: Gain of the attitude estimator's correction towards each (late) motion-capture sample: with 200 Hz
     #: samples a time constant of about 0.1 s.
@@ -308,8 +309,9 @@ class Sensors:
 
 #: Two times closer than this fraction of a channel's sample period are the same instant for its schedule.
 #: The simulation clock adds its step at every step and the sample clocks add their periods, so the two drift
-#: apart by round-off that grows with run length (about 4e-11 s after 6 s of 0.1 ms steps, quadratically
-#: after): an absolute 1e-12 s let a sample due at a step slip to the next step after about a second.
+#: apart by round-off that grows with the clock (from 0 in 0.1 ms steps: 6e-13 s at 6 s, 6e-11 s at 30 s):
+#: with an absolute 1e-12 s a sample due at a step slipped to the next one, from 6.0 s of clock on in a pure
+#: clock test, and after about a second of a robot's run (whose clock starts at its orbit's, some 3 s).
 SAMPLE_TOL = 1e-3
 
 

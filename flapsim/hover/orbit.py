@@ -20,7 +20,7 @@ scripts, Newton's method with finite-difference Jacobians; the figures are in th
 * one wingbeat is 294.12 steps of 0.1 ms, so the simulation's own period is 17 wingbeats (5000 steps);
 * over one wingbeat (294 steps), Newton on the body's state and the four inputs converges quadratically to
   1e-12, but that is not an orbit of the stepped simulation;
-* over 17 wingbeats the frozen robot diverges (pitch doubling 0.21 s): from the settled state, its body
+* over 17 wingbeats the frozen robot diverges (pitch doubling 0.20 s): from the settled state, its body
   rates change by 1.4 rad/s, and Newton with backtracking, on the body and the inputs (12 unknowns) or with
   the wings' joints too (20), stalled at residuals of 0.02-0.3;
 * the pitch stops engage on MuJoCo's steps: a start pitched 3e-4 rad more made the body's pitch rate five
