@@ -46,7 +46,12 @@ class RoboflyError(RuntimeError):
 
 
 class NotPeriodicError(RoboflyError):
-    """The per-cycle means did not settle within the cycles allowed."""
+    """The per-cycle means did not settle within the cycles allowed.  ``lift``, ``drag``: the last cycle's means,
+    N; ``cycles``: how many were flown."""
+
+    def __init__(self, message: str, *, lift: float = math.nan, drag: float = math.nan, cycles: int = 0):
+        super().__init__(message)
+        self.lift, self.drag, self.cycles = lift, drag, cycles
 
 
 class DivergedError(RoboflyError):
@@ -310,10 +315,11 @@ def run(
                     converged_after = k + 1
                     break
             if converged_after is None:
+                last_l, last_d = _cmean(lift, max_cycles - 1, spc), _cmean(drag, max_cycles - 1, spc)
                 raise NotPeriodicError(
                     f"the per-cycle mean lift and drag did not settle to {100 * tolerance:g} % within "
-                    f"{max_cycles} cycles (last means: lift {_cmean(lift, max_cycles - 1, spc):.4g} N, drag "
-                    f"{_cmean(drag, max_cycles - 1, spc):.4g} N)")
+                    f"{max_cycles} cycles (last means: lift {last_l:.4g} N, drag {last_d:.4g} N)",
+                    lift=last_l, drag=last_d, cycles=max_cycles)
             n = converged_after * spc
             t_out, lift, drag = t_out[:n], lift[:n], drag[:n]
             lift_by = {c: v[:n] for c, v in lift_by.items()}
@@ -342,8 +348,8 @@ def run(
         if n >= spc:  # the paper's plot: one cycle, phase-averaged (RoboflyRun.phase_average), per component
             for what, total, parts in (("lift", out.lift, out.lift_by), ("drag", out.drag, out.drag_by)):
                 series = {**{c: parts[c] for c in cfg.components.enabled()}, "total": total}
-                x = out.phase_average(total)[0]
-                recorder.log_cycle(what, x / pat.frequency, {c: out.phase_average(y)[1] for c, y in series.items()})
+                avg = {c: out.phase_average(y) for c, y in series.items()}  # (once per series)
+                recorder.log_cycle(what, avg["total"][0] / pat.frequency, {c: a[1] for c, a in avg.items()})
         out.recorder_s = recorder.wall_s
         out.rrd_files = tuple(str(f) for f in recorder.paths)
         recorder.close({"mean_lift_N": out.mean_lift, "mean_drag_N": out.mean_drag,

@@ -38,18 +38,17 @@ def sane_dickinson_fit(alpha_deg: float) -> tuple[float, float]:
 
 def _periodic(progress, label, *, may_drift: bool = False, **kwargs) -> dict:
     """One case flown to its periodic state.  ``may_drift``: a case whose wake is known not to settle (the
-    first round's, tests/test_wake_periodic.py) is flown for the most cycles a periodic run may take and its
-    last cycle reported, with ``converged_after_cycles`` None, instead of failing the table."""
+    first round's, tests/test_wake_periodic.py) reports the last of the most cycles a periodic run may take
+    (the error's own means), with ``converged_after_cycles`` None, instead of failing the table."""
     if progress:
         progress(f"[flapsim robofly] {label}")
     try:
         r = rf.run(kutta_fraction=KF, cycles=None, **kwargs)
-    except rf.NotPeriodicError:
+    except rf.NotPeriodicError as exc:
         if not may_drift:
             raise
-        r = rf.run(kutta_fraction=KF, cycles=rf.MAX_CYCLES, **kwargs)
-        return {"case": label, "lift_N": r.cycle_mean_lift, "drag_N": r.cycle_mean_drag,
-                "converged_after_cycles": None, "cycles": rf.MAX_CYCLES}
+        return {"case": label, "lift_N": exc.lift, "drag_N": exc.drag, "converged_after_cycles": None,
+                "cycles": exc.cycles}
     return {"case": label, "lift_N": r.cycle_mean_lift, "drag_N": r.cycle_mean_drag,
             "converged_after_cycles": r.converged_after}
 

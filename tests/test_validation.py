@@ -42,8 +42,9 @@ def test_sweep_every_case_periodic_and_measurements_only_where_published(capsys)
 
 
 def test_a_sensitivity_case_whose_wake_drifts_is_reported_as_drifting_not_a_failed_table(monkeypatch):
-    """The first round's wake never settles (tests/test_wake_periodic.py): its row is its 40th cycle, marked
-    so, and any other case that does not settle still fails with the named error."""
+    """The first round's wake never settles (tests/test_wake_periodic.py): its row is its 40th cycle (the
+    error's own means: the case is flown once), marked so, and any other case that does not settle still fails
+    with the named error."""
     import types
 
     from flapsim import robofly as rf
@@ -54,15 +55,28 @@ def test_a_sensitivity_case_whose_wake_drifts_is_reported_as_drifting_not_a_fail
     def fake_run(cycles=None, **kw):
         calls.append(cycles)
         if cycles is None:
-            raise rf.NotPeriodicError("did not settle")
-        return types.SimpleNamespace(cycle_mean_lift=0.1, cycle_mean_drag=0.2)
+            raise rf.NotPeriodicError("did not settle", lift=0.1, drag=0.2, cycles=rf.MAX_CYCLES)
+        return types.SimpleNamespace(cycle_mean_lift=0.3, cycle_mean_drag=0.4)
 
     monkeypatch.setattr(rf, "run", fake_run)
     row = validation._periodic(None, "x", may_drift=True)
-    assert calls == [None, rf.MAX_CYCLES]
-    assert row["converged_after_cycles"] is None and row["lift_N"] == 0.1
+    assert calls == [None]  # (flown once: the error carries the last cycle's means)
+    assert row["converged_after_cycles"] is None and row["lift_N"] == 0.1 and row["drag_N"] == 0.2
     text = validation.format_table({"rows": [dict(row, input="wake", value="first round", lift_change=0.0,
                                                   drag_change=0.0)]})
     assert "still drifting: its 40th (last) cycle" in text
     with pytest.raises(rf.NotPeriodicError):
         validation._periodic(None, "y")
+
+
+def test_a_run_that_does_not_settle_reports_its_last_cycles_means():
+    """NotPeriodicError carries the last cycle's mean lift and drag: those of the same run flown for that
+    fixed number of cycles."""
+    from flapsim import robofly as rf
+
+    with pytest.raises(rf.NotPeriodicError) as err:
+        rf.run(kutta_fraction=0.5, cycles=None, max_cycles=4, tolerance=1e-15)
+    fixed = rf.run(kutta_fraction=0.5, cycles=4)
+    assert err.value.cycles == 4
+    assert err.value.lift == pytest.approx(fixed.cycle_mean_lift, rel=1e-12)
+    assert err.value.drag == pytest.approx(fixed.cycle_mean_drag, rel=1e-12)

@@ -171,9 +171,10 @@ class SecondaryWake:
         lo, hi = bx.min(axis=0), bx.max(axis=0)
         width = np.where(hi - lo > 0.0, hi - lo, 1.0)
         u = (bx - lo) / width * m - 0.5  # in bins from the first bin's centre
-        inside = (u > 0.0) & (u < m - 1)
-        k = np.where(u <= 0.0, 0, np.where(u >= m - 1, m - 1, np.floor(np.where(inside, u, 0.0)).astype(np.int64)))
-        f = np.where(inside, u - k, 0.0)  # the share of the next bin
+        # clamped to the end centres (not a number: bin 0, as the compiled merge does)
+        u = np.where((u > 0.0) & (u < m - 1), u, np.where(u >= m - 1, m - 1.0, 0.0))
+        k = u.astype(np.int64)  # (u >= 0: truncation is the floor)
+        f = u - k  # the share of the next bin (0 at the end centres)
         k1 = np.minimum(k + 1, m - 1)
         col = m * np.arange(self.n)[None, :]
         flat = np.concatenate([(k + col).ravel(), (k1 + col).ravel()])

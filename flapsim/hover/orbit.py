@@ -21,8 +21,9 @@ scripts, Newton's method with finite-difference Jacobians; the figures are in th
 * over one wingbeat (294 steps), Newton on the body's state and the four inputs converges quadratically to
   1e-12, but that is not an orbit of the stepped simulation;
 * over 17 wingbeats the frozen robot diverges (pitch doubling 0.20 s): from the settled state, its body
-  rates change by 1.4 rad/s, and Newton with backtracking, on the body and the inputs (12 unknowns) or with
-  the wings' joints too (20), stalled at residuals of 0.02-0.3;
+  rates change by 1.4 rad/s; Newton with backtracking on the body and the inputs (12 unknowns) stalled at
+  residuals of 0.02-0.3 (0.012 on wingbeat means), and with the wings' joints too (20) it wandered between
+  0.85 and 7 until MuJoCo reset the diverged simulation;
 * the pitch stops engage on MuJoCo's steps: a start pitched 3e-4 rad more made the body's pitch rate five
   wingbeats later jump by 0.15 rad/s where one step's contact moved.
 
