@@ -16,7 +16,8 @@ import os
 from pathlib import Path
 
 #: flapsim's modules with cached kernels, and the modules whose code or constants those kernels take in.
-SOURCES = ("aero/compiled.py", "aero/model.py", "kinematics.py", "coupling/fastpath.py", "coupling/native.py")
+SOURCES = ("aero/compiled.py", "aero/model.py", "kinematics.py", "coupling/fastpath.py", "coupling/native.py",
+           "coupling/rawmem.py")
 STAMP = "flapsim-kernels.sha256"
 
 

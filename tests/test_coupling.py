@@ -359,3 +359,26 @@ def test_the_model_loads_in_plain_mujoco_and_dm_control_and_steps_without_warnin
     assert (m.nq, m.nv, m.nu, m.nbody) == (3, 3, 9, 5)
     masses = {m.body(i).name: float(m.body_mass[i]) for i in range(1, m.nbody)}
     assert masses["wing"] == pytest.approx(0.041) and masses["stroke_arm"] == pytest.approx(0.2)
+
+
+def test_a_layout_reaching_outside_its_buffers_applies_nothing_and_says_so():
+    """The compiled step reads its slots through raw pointers (no bounds check, no reference count): a layout whose
+    last slot lies past the end of its state buffer must be refused before anything is read or written."""
+    from flapsim.coupling import fastpath
+
+    m = load()
+    aero = Aerodynamics(m, stabilise_added_mass=False)
+    d = mujoco.MjData(m)
+    set_pose(m, d, 0.01)
+    mujoco.mj_forward(m, d)
+    arena = aero._arena
+    before = arena.state.copy()
+    args = (d.xpos, d.xmat, d.cvel, d.subtree_com, d.xipos, d.xfrc_applied, d.qacc, d.qfrc_applied,
+            np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), False, np.zeros(3), 0.0, arena.constants)
+    bits = fastpath.session_step(*args, arena.state, arena.layout, arena.status)
+    assert bits & fastpath.BAD_LOADS == 0 and np.any(d.xfrc_applied != 0.0)  # the real layout: a wrench
+    arena.state[:] = before
+    short = arena.state[:-1].copy()  # one value short: the last slot (w_N) would end past the buffer
+    bits = fastpath.session_step(*args, short, arena.layout, arena.status)
+    assert bits & fastpath.BAD_LOADS and np.all(d.xfrc_applied == 0.0)
+    assert np.array_equal(short, before[:-1])  # nothing of the state was touched

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 from ..aero.compiled import aero_step
+from .rawmem import f64_view
 
 __all__ = ["wing_step", "session_step", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
 
@@ -223,9 +224,11 @@ class Arena:
                             self.status)
 
 
-@numba.njit(cache=True, nogil=True)
-def _v(buf, o, size):
-    return buf[o:o + size]
+@numba.njit(inline="always")
+def _v(p, o, shape):
+    """The slot at offset ``o`` (float64s) of the buffer at address ``p``, as an array of ``shape`` that holds no
+    reference (a slice of the buffer would count one, twice per slot and step: see :mod:`.rawmem`)."""
+    return f64_view(p + 8 * o, shape)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -238,33 +241,40 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_
         stab_torque[j] = stab_inertia[j] * qacc[stab_dofs[j]] if have_prev else 0.0
         qfrc_applied[stab_dofs[j]] = stab_torque[j]
     any_status = 0
+    cp, bp = cbuf.ctypes.data, buf.ctypes.data  # the slots are raw views (_v): the buffers outlive this call
     for k in range(layout.shape[0]):
         L = layout[k]
         n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
         o = L[_NH:]
-        kin = _v(buf, o[_KIN], 6 * n).reshape((6, n))
+        if o[_EREF] + 3 > cbuf.shape[0] or o[_WN] + n > buf.shape[0]:  # each buffer's last slot: nothing outside
+            status[k] = BAD_LOADS
+            any_status |= BAD_LOADS
+            for j in range(6):
+                xfrc_applied[L[6], j] = 0.0
+            continue
+        kin = _v(bp, o[_KIN], (6, n))
         status[k] = wing_step(
             xpos, xmat, cvel, subtree_com, xipos, L[6], L[7], L[8], wind, dt,
-            _v(cbuf, o[_PBODY], n * 3).reshape((n, 3)), _v(cbuf, o[_EBODY], 9).reshape((3, 3)), _v(cbuf, o[_UP], 3),
-            _v(cbuf, o[_EREF], 3), _v(buf, o[_UNPREV], n), _v(buf, o[_BDPREV], n),
-            _v(cbuf, o[_CFG], o[_GEO] - o[_CFG]), _v(cbuf, o[_GEO], 8 * n).reshape((8, n)),
-            _v(cbuf, o[_AW], kw), _v(cbuf, o[_BW], kw), _v(cbuf, o[_AK], kk), _v(cbuf, o[_BK], kk),
-            _v(buf, o[_SC], o[_HIST] - o[_SC]), _v(buf, o[_HIST], 10).reshape((2, 5)),
-            _v(buf, o[_WAGX], n * kw).reshape((n, kw)), _v(buf, o[_WAGU], n),
-            _v(buf, o[_KUSX], n * kk).reshape((n, kk)), _v(buf, o[_KUSU], n),
-            _v(buf, o[_WAGCX], n * kw).reshape((n, kw)), _v(buf, o[_WAGCU], n),
-            _v(buf, o[_KUSCX], n * kk).reshape((n, kk)), _v(buf, o[_KUSCU], n),
-            _v(buf, o[_S], n), _v(buf, o[_SPEED], n), _v(buf, o[_GPREV], n),
-            _v(buf, o[_WG], K * M * n).reshape((K, M, n)), _v(buf, o[_WXV], K * M * n).reshape((K, M, n)),
-            _v(buf, o[_WZV], K * n).reshape((K, 1, n)),
-            _v(buf, o[_WGT], K * n * M).reshape((K, n, M)), _v(buf, o[_WXT], K * n * M).reshape((K, n, M)),
-            _v(buf, o[_META], 4),
-            _v(buf, o[_BX], cap * n).reshape((cap, n)), _v(buf, o[_BG], cap * n).reshape((cap, n)), _v(buf, o[_BZ], n),
+            _v(cp, o[_PBODY], (n, 3)), _v(cp, o[_EBODY], (3, 3)), _v(cp, o[_UP], 3),
+            _v(cp, o[_EREF], 3), _v(bp, o[_UNPREV], n), _v(bp, o[_BDPREV], n),
+            _v(cp, o[_CFG], o[_GEO] - o[_CFG]), _v(cp, o[_GEO], (8, n)),
+            _v(cp, o[_AW], kw), _v(cp, o[_BW], kw), _v(cp, o[_AK], kk), _v(cp, o[_BK], kk),
+            _v(bp, o[_SC], o[_HIST] - o[_SC]), _v(bp, o[_HIST], (2, 5)),
+            _v(bp, o[_WAGX], (n, kw)), _v(bp, o[_WAGU], n),
+            _v(bp, o[_KUSX], (n, kk)), _v(bp, o[_KUSU], n),
+            _v(bp, o[_WAGCX], (n, kw)), _v(bp, o[_WAGCU], n),
+            _v(bp, o[_KUSCX], (n, kk)), _v(bp, o[_KUSCU], n),
+            _v(bp, o[_S], n), _v(bp, o[_SPEED], n), _v(bp, o[_GPREV], n),
+            _v(bp, o[_WG], (K, M, n)), _v(bp, o[_WXV], (K, M, n)),
+            _v(bp, o[_WZV], (K, 1, n)),
+            _v(bp, o[_WGT], (K, n, M)), _v(bp, o[_WXT], (K, n, M)),
+            _v(bp, o[_META], 4),
+            _v(bp, o[_BX], (cap, n)), _v(bp, o[_BG], (cap, n)), _v(bp, o[_BZ], n),
             kin[0], kin[1], kin[2], kin[3], kin[4], kin[5],
-            _v(buf, o[_P], n * 3).reshape((n, 3)), _v(buf, o[_VEC], 15).reshape((5, 3)), _v(buf, o[_ANG], 3),
-            _v(buf, o[_WRENCH], 6), _v(buf, o[_OUT], 18 * n).reshape((6, 3, n)),
-            _v(buf, o[_TOTAL], 3 * n).reshape((3, n)), _v(buf, o[_WN], n))
-        wrench = _v(buf, o[_WRENCH], 6)
+            _v(bp, o[_P], (n, 3)), _v(bp, o[_VEC], (5, 3)), _v(bp, o[_ANG], 3),
+            _v(bp, o[_WRENCH], 6), _v(bp, o[_OUT], (6, 3, n)),
+            _v(bp, o[_TOTAL], (3, n)), _v(bp, o[_WN], n))
+        wrench = _v(bp, o[_WRENCH], 6)
         ok = (status[k] & (BAD_KINEMATICS | BAD_LOADS)) == 0
         for j in range(6):
             xfrc_applied[L[6], j] = wrench[j] if ok else 0.0

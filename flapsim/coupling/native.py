@@ -39,10 +39,9 @@ import mujoco
 import numba
 import numpy as np
 from numba import types
-from numba.extending import intrinsic
 
 from ..kinematics import gust_ramp, motor_voltage
-from . import fastpath
+from . import fastpath, rawmem
 from .mjlayout import LayoutError, offsets
 
 __all__ = ["PLUGIN", "NUMERIC", "available", "register", "compile_model", "NativeAerodynamics", "NativeUnavailable", "S"]
@@ -50,15 +49,17 @@ __all__ = ["PLUGIN", "NUMERIC", "available", "register", "compile_model", "Nativ
 PLUGIN = "flapsim.aero"
 NUMERIC = "flapsim.native"
 MAGIC = 7.31105e15  # first value of the numeric: marks it as flapsim's
-VERSION = 1.0
+VERSION = 2.0  # 2: the wings' status words in the state (before: allocated per step)
 
-#: Slots of the state header (plugin_state), then the stabiliser's torque, then the wings' state buffer.
+#: Slots of the state header (plugin_state), then the stabiliser's torque, the wings' status words (int64 bit
+#: patterns, one per wing, scratch of the step), then the wings' state buffer.
 S = {name: i for i, name in enumerate((
     "pending", "have_prev", "t_prev", "status", "steps", "error", "error_t",
     "drive", "amplitude", "differential", "bias", "split_cycle", "frequency", "t0",
     "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
     "lift_impulse", "work", "fingerprint", "first",
     "hold", "hold_qadr", "hold_vadr", *(f"hold_q{i}" for i in range(7)), *(f"hold_v{i}" for i in range(6)),
+    "wind_now_x", "wind_now_y", "wind_now_z",
 ))}
 NS = 64  # header size
 assert len(S) <= NS
@@ -72,46 +73,22 @@ DRIVE_NONE, DRIVE_VOLTAGE = 0.0, 1.0
 C = {name: i for i, name in enumerate((
     "magic", "version", "nstate", "ready", "nwings", "nbody", "nv", "nu", "nstab", "rows", "cols",
     "off_layout", "off_stab_dofs", "off_stab_inertia", "off_motors", "nmotors", "off_const", "nconst",
-    "off_state", "nwstate", "off_reset", "nreset", "supply",
+    "off_state", "nwstate", "off_reset", "nreset", "supply", "off_status",
 ))}
 NC = 32
 # the slots as module constants (numba reads those, not dicts)
 (C_MAGIC, C_VERSION, C_NSTATE, C_READY, C_NWINGS, C_NBODY, C_NV, C_NU, C_NSTAB, C_ROWS, C_COLS, C_OFF_LAYOUT,
  C_OFF_STAB_DOFS, C_OFF_STAB_INERTIA, C_OFF_MOTORS, C_NMOTORS, C_OFF_CONST, C_NCONST, C_OFF_STATE, C_NWSTATE,
- C_OFF_RESET, C_NRESET, C_SUPPLY) = range(len(C))
+ C_OFF_RESET, C_NRESET, C_SUPPLY, C_OFF_STATUS) = range(len(C))
 
 
 class NativeUnavailable(RuntimeError):
     """The native step cannot run here (the reason says why); the Python step still can."""
 
 
-# ---- raw memory access from numba -------------------------------------------------------------------------
-
-def _ptr_intrinsic(nbtype):
-    @intrinsic
-    def ptr(typingctx, addr):
-        sig = types.CPointer(nbtype)(types.intp)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(types.CPointer(nbtype)))
-
-        return sig, codegen
-
-    return ptr
-
-
-_f64p, _i64p, _i32p = _ptr_intrinsic(types.float64), _ptr_intrinsic(types.int64), _ptr_intrinsic(types.int32)
-_u8p = _ptr_intrinsic(types.uint8)
-
-
-@numba.njit(inline="always")
-def _load_ptr(addr):
-    return numba.carray(_i64p(addr), 1)[0]
-
-
-@numba.njit(inline="always")
-def _f64(addr, n):
-    return numba.carray(_f64p(addr), n)
+# raw memory (MuJoCo's structs, the plugin state): typed pointers and arrays that hold no reference
+_f64p, _i64p, _i32p, _u8p = rawmem.f64p, rawmem.i64p, rawmem.i32p, rawmem.u8p
+_load_ptr, _f64 = rawmem.load_ptr, rawmem.f64_view
 
 
 _lock = threading.Lock()
@@ -143,6 +120,7 @@ def _offsets_tuple() -> tuple:
 P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
 P_LIFT, P_WORK, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "fingerprint", "first"))
 P_HOLD, P_HQADR, P_HVADR, P_HQ, P_HV = S["hold"], S["hold_qadr"], S["hold_vadr"], S["hold_q0"], S["hold_v0"]
+P_WNOW = S["wind_now_x"]
 _BADK, _BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
 
 
@@ -260,7 +238,7 @@ def _step(m, d, instance, O):
         ctrl[int(c[mo])] = motor_voltage(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
         ctrl[int(c[mo + 1])] = motor_voltage(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
     # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
-    wind = np.empty(3)
+    wind = st[P_WNOW:P_WNOW + 3]  # (a slot of the state: nothing is allocated per step)
     up = gust_ramp(t, st[P_GT0], st[P_GDUR])
     for k in range(3):
         wind[k] = st[P_WIND + k] + (st[P_GUST + k] * up if up != 0.0 else 0.0)
@@ -279,7 +257,7 @@ def _step(m, d, instance, O):
     stab_torque = st[NS:NS + nstab]
     nw, rows, cols = int(c[C_NWINGS]), int(c[C_ROWS]), int(c[C_COLS])
     layout = numba.carray(_i64p(a + 8 * int(c[C_OFF_LAYOUT])), (rows, cols))
-    status = np.zeros(nw, dtype=np.int64)
+    status = numba.carray(_i64p(st.ctypes.data + 8 * int(c[C_OFF_STATUS])), nw)
     co, so = int(c[C_OFF_CONST]), int(c[C_OFF_STATE])
     cbuf = c[co:]
     sbuf = st[so:so + int(c[C_NWSTATE])]
@@ -472,12 +450,14 @@ def _pack(aero, model) -> tuple[np.ndarray, int]:
     head[C["off_const"]] = pos
     head[C["nconst"]] = arena.constants.size
     body.append(arena.constants)
-    nstate = NS + nstab + arena.state.size
+    nw = len(aero.wings)
+    nstate = NS + nstab + nw + arena.state.size
     head[C["magic"]], head[C["version"]], head[C["nstate"]], head[C["ready"]] = MAGIC, VERSION, nstate, 1.0
     head[C["nwings"]], head[C["nbody"]], head[C["nv"]], head[C["nu"]] = len(aero.wings), model.nbody, model.nv, model.nu
     head[C["nstab"]], head[C["rows"]], head[C["cols"]] = nstab, rows, cols
     head[C["nmotors"]], head[C["nreset"]] = len(motors), len(resets) // 2
-    head[C["off_state"]], head[C["nwstate"]] = NS + nstab, arena.state.size
+    head[C["off_status"]] = NS + nstab
+    head[C["off_state"]], head[C["nwstate"]] = NS + nstab + nw, arena.state.size
     # the waveform's clip: the motors' control range (the supply voltage, 18 V on the robot)
     head[C["supply"]] = float(min(model.actuator_ctrlrange[k, 1] for k in motors)) if motors else 0.0
     return np.concatenate([head] + body), nstate
@@ -559,7 +539,7 @@ class NativeAerodynamics:
     def wing_slice(self) -> slice:
         """Where the wings' state buffer lies in :meth:`state`: the same values, in the same order, as the
         Python engine's arena (``Aerodynamics.restore`` takes them)."""
-        start = NS + int(self._const[C["nstab"]])
+        start = int(self._const[C["off_state"]])
         return slice(start, start + int(self._const[C["nwstate"]]))
 
     def command(self, data: mujoco.MjData, cmd, *, t0: float | None = None) -> None:
