@@ -41,3 +41,13 @@ def test_tune_and_record_writes_a_scenario_and_a_recording(tmp_path):
                "--fly-seconds", "0.3", "--out-dir", str(tmp_path))
     assert "cost " in out and (tmp_path / "tilt_tuned.toml").is_file()
     assert (tmp_path / "tilt_tuned.rrd").stat().st_size > 10_000
+
+
+def test_the_stable_baselines3_example_trains_and_evaluates_each_policy():
+    pytest.importorskip("stable_baselines3")  # the rl extra (PyTorch): not part of the test install
+    out = _run("learn_hover_sb3.py", "--timesteps", "64", "--seconds", "0.3", "--episodes", "1")
+    rows = [m.groups() for m in (re.match(r"(trim command|random actions|PPO, untrained|PPO, 64 steps)\s+"
+                                          r"(-?[\d.]+)\s+([\d.]+)$", line) for line in out.splitlines()) if m]
+    assert [r[0] for r in rows] == ["trim command", "random actions", "PPO, untrained", "PPO, 64 steps"], out
+    for _, ret, length in rows:  # at most 21 actions in 0.3 s, each reward in (-6, 1]
+        assert 1 <= float(length) <= 21 and -6 * float(length) < float(ret) <= float(length), out
