@@ -422,6 +422,7 @@ def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_ou
     tracking error (rad)."""
     worst = 0.0
     adrs = drive.qpos_addresses()
+    ws = aero.wings[0].out if aero is not None else None
     for i in range(i0, n):
         q = pat(data.time)
         drive.apply(data, q)
@@ -430,15 +431,8 @@ def _loop(i0, n, data, model, drive, pat, aero, recorder, probe, wing_body, t_ou
                                  names=["theta", "psi", "beta"])
         if aero is not None:
             aero.apply(data)
-            ws = aero.wings[0].out
-            up, H = ws.up, ws.stroke_dir
-            sgn = -1.0 if data.qvel[0] < 0.0 else 1.0
-            vec = ws.component_forces()
-            by[0, :, i] = vec @ up
-            by[1, :, i] = -(vec @ H) * sgn
-            F = ws.force
-            lift[i] = float(F @ up)
-            drag[i] = -float(F @ H) * sgn
+            # lift along the stroke plane's up, drag against the stroke direction: whole wing and per component
+            ws.lift_and_drag_into(i, -1.0 if data.qvel[0] < 0.0 else 1.0, lift, drag, by)
             if log is not None:
                 log.step(by[0, _KUSSNER, i])
         else:

@@ -109,6 +109,22 @@ def test_component_forces_from_the_step_arrays_are_the_loads_components_and_sum_
         np.testing.assert_allclose(fast.sum(axis=0), ws.force, rtol=1e-12, atol=1e-12)
 
 
+def test_compiled_lift_and_drag_are_the_component_forces_projected():
+    """WingState.lift_and_drag_into (one compiled call per step of Robofly's loop) against the plain projection of
+    component_forces and of the force on the stroke plane's up and stroke direction, both signs."""
+    for m, d, aero in _applied_at((0.7, 2.1, 3.3)):
+        ws = aero.wing("robofly")
+        up, H = ws.up, ws.stroke_dir
+        for sign in (1.0, -1.0):
+            lift, drag, by = np.zeros(3), np.zeros(3), np.zeros((2, 6, 3))
+            ws.lift_and_drag_into(1, sign, lift, drag, by)
+            vec = ws.component_forces()
+            np.testing.assert_allclose(by[:, :, 1], [vec @ up, -(vec @ H) * sign], rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose([lift[1], drag[1]], [ws.force @ up, -(ws.force @ H) * sign], rtol=1e-13,
+                                       atol=1e-15)
+            assert not lift[[0, 2]].any() and not by[:, :, [0, 2]].any()  # only step 1 written
+
+
 def test_wrench_is_moved_to_the_centre_of_mass():
     for m, d, aero in _applied_at((0.7, 2.1, 3.3)):
         pass

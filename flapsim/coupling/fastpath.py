@@ -16,7 +16,7 @@ import numpy as np
 from ..aero.compiled import aero_step
 from .rawmem import f64_view
 
-__all__ = ["wing_step", "session_step", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
+__all__ = ["wing_step", "session_step", "lift_and_drag", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
 
 OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS = 0, 1, 2, 4
 
@@ -280,3 +280,33 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_
             xfrc_applied[L[6], j] = wrench[j] if ok else 0.0
         any_status |= status[k]
     return any_status
+
+
+@numba.njit(cache=True, nogil=True)
+def lift_and_drag(loads, vec, wrench, sign, i, lift, drag, by):
+    """One wing's lift and drag at step ``i``, N: along ``up`` (vec[3]) and against the stroke direction (vec[4])
+    times ``sign``, of the whole wrench into ``lift[i]``, ``drag[i]`` and of each component (``loads`` (6, 3, n):
+    F_N, F_P per strip) into ``by[0, c, i]``, ``by[1, c, i]``.  The reference is
+    :meth:`flapsim.coupling.session.WingState.component_forces` projected (tested equal)."""
+    n = loads.shape[2]
+    for c in range(loads.shape[0]):
+        sN = 0.0
+        sP = 0.0
+        for j in range(n):
+            sN += loads[c, 0, j]
+            sP += loads[c, 1, j]
+        up = 0.0
+        st = 0.0
+        for k in range(3):
+            f = sN * vec[0, k] - sP * vec[1, k]  # world force: F_N along the normal, F_P against the chord
+            up += f * vec[3, k]
+            st += f * vec[4, k]
+        by[0, c, i] = up
+        by[1, c, i] = -st * sign
+    up = 0.0
+    st = 0.0
+    for k in range(3):
+        up += wrench[k] * vec[3, k]
+        st += wrench[k] * vec[4, k]
+    lift[i] = up
+    drag[i] = -st * sign

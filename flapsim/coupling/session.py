@@ -188,6 +188,21 @@ class WingState:
         F_N, F_P = tot.F_N, tot.F_P
         return F_N[:, None] * self._vec[0][None, :] - F_P[:, None] * self._vec[1][None, :]
 
+    def lift_and_drag_into(self, i: int, sign: float, lift: np.ndarray, drag: np.ndarray, by: np.ndarray) -> None:
+        """Write the last step's lift (along :attr:`up`) and drag (against :attr:`stroke_dir` times ``sign``, N)
+        into ``lift[i]`` and ``drag[i]``, and each component's (COMPONENT_NAMES order) into ``by[0, :, i]`` and
+        ``by[1, :, i]``: one compiled call, nothing copied (a traced run's loop: flapsim.robofly)."""
+        arr = self._arrays[0] if self._stepped else None
+        if arr is None:
+            arr = self.loads.array
+        if fastpath is None:  # numba not imported (reference sessions only): the same in numpy
+            up, H = self._vec[3], self._vec[4]
+            vec = self.component_forces()
+            by[0, :, i], by[1, :, i] = vec @ up, -(vec @ H) * sign
+            lift[i], drag[i] = self._wrench[:3] @ up, -(self._wrench[:3] @ H) * sign
+            return
+        fastpath.lift_and_drag(arr, self._vec, self._wrench, float(sign), int(i), lift, drag, by)
+
     def component_forces(self) -> np.ndarray:
         """World force of every component (in COMPONENT_NAMES order) on the whole wing, N, shape (6, 3).
 
