@@ -119,6 +119,39 @@ def _time_python(v, steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
+_DRIVE_LOOP = []
+
+
+def _time_drive(steps: int) -> float:
+    """Seconds per step of the native step's drive alone (:func:`flapsim.coupling.native.drive_step`: both
+    motors' voltage waveform at the step's time), in a compiled loop: the drive's share without the wing motion
+    it causes (which the drive-off case cannot separate)."""
+    import numba
+    import numpy as np
+
+    from .coupling.native import NS, S, drive_step
+
+    if not _DRIVE_LOOP:
+        @numba.njit(nogil=True)
+        def loop(st, ctrl, n, h):
+            acc = 0.0
+            for i in range(n):
+                drive_step(st, ctrl, 0, 1, 18.0, i * h)
+                acc += ctrl[0] - ctrl[1]
+            return acc
+
+        _DRIVE_LOOP.append(loop)
+    loop = _DRIVE_LOOP[0]
+    st = np.zeros(NS)
+    st[S["frequency"]], st[S["amplitude"]], st[S["bias"]], st[S["split_cycle"]] = 34.0, 8.8, 0.03, 0.02
+    ctrl = np.zeros(2)
+    n = 100 * steps  # (a step's drive takes nanoseconds: many, for the clock's resolution)
+    loop(st, ctrl, 10, 1e-4)
+    t0 = time.perf_counter()
+    loop(st, ctrl, n, 1e-4)
+    return (time.perf_counter() - t0) / n
+
+
 def _threads(steps: int, nsim: int, nthread: int) -> float:
     """Vehicle-steps per second of ``nsim`` native robots of one model, in ``nthread`` threads."""
     import concurrent.futures
@@ -152,6 +185,7 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
         (_time_python if k == "python" else _time_native)(v, warm)
     samples = {k: [] for k in kinds}
     thr = {1: [], 2: []}
+    drive = []
     for rep in range(repeats):
         say(f"native: repetition {rep + 1}/{repeats}")
         for k, v in cases.items():
@@ -159,6 +193,7 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
             samples[k].append((_time_python if k == "python" else _time_native)(v, n))
         for nt in thr:
             thr[nt].append(_threads(max(20, steps // 4), 4, nt))
+        drive.append(_time_drive(steps))
     med = {k: statistics.median(v) for k, v in samples.items()}
     us = 1e6
     bare = med["bare"]
@@ -166,6 +201,7 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
            "quick": quick, "bare_us_per_step": bare * us, "native_us_per_step": med["native"] * us,
            "native_ratio": med["native"] / bare,
            "native_fixed_us_per_step": med["native_fixed"] * us,
+           "drive_us_per_step": statistics.median(drive) * us, "drive_share": statistics.median(drive) / bare,
            "python_us_per_step": med["python"] * us, "python_ratio": med["python"] / bare,
            "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": med["fluid"] / bare,
            "threads": {str(nt): statistics.median(v) for nt, v in thr.items()},
@@ -219,6 +255,8 @@ def report_native(r: dict) -> str:
         f"x{r['native_ratio']:.2f} bare",
         f"    the same with the drive off (fixed voltage):   {r['native_fixed_us_per_step']:8.1f} us/step   (the "
         "wings then barely move: this is not the drive's share alone)",
+        f"    the drive alone (both motors' waveform, compiled loop): {r['drive_us_per_step']:8.3f} us/step   "
+        f"x{r['drive_share']:.4f} bare",
         f"  the Python step (reference engine):              {r['python_us_per_step']:8.1f} us/step   "
         f"x{r['python_ratio']:.2f} bare",
         f"  MuJoCo's ellipsoid fluid model instead:          {r['fluid_us_per_step']:8.1f} us/step   "

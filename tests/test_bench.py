@@ -24,7 +24,9 @@ def test_bench_quick_mode_runs_and_reports_every_figure():
     assert "bench: repetition 1/1" in out.stderr  # progress goes to stderr, the JSON alone to stdout
     nat = r["native"]  # the robot on the native step against MuJoCo's own C loop
     for key in ("bare_us_per_step", "native_us_per_step", "native_fixed_us_per_step", "python_us_per_step",
-                "fluid_us_per_step", "native_ratio", "python_ratio", "fluid_ratio", "thread_speedup_2"):
+                "fluid_us_per_step", "native_ratio", "python_ratio", "fluid_ratio", "thread_speedup_2",
+                "drive_us_per_step", "drive_share"):
         assert key in nat and math.isfinite(nat[key]) and nat[key] > 0, key
     assert nat["native_ratio"] == pytest.approx(nat["native_us_per_step"] / nat["bare_us_per_step"], rel=1e-12)
+    assert nat["drive_share"] == pytest.approx(nat["drive_us_per_step"] / nat["bare_us_per_step"], rel=1e-12)
     assert set(nat["threads"]) == {"1", "2"}

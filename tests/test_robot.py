@@ -80,6 +80,23 @@ def test_the_stroke_spring_resonates_near_the_drive_frequency(model):
     assert 33.0 < f < 40.0, f
 
 
+def test_the_native_steps_drive_is_the_python_waveform():
+    """native.drive_step (what MuJoCo's plugin runs each step, and what flapsim bench times alone) against
+    drive.waveform over two periods, with a time origin, split cycle and clipping."""
+    from flapsim.coupling.native import NS, S, drive_step
+
+    st = np.zeros(NS)
+    for cmd, t0 in ((VoltageCommand(amplitude=10.0, differential=1.0, bias=0.5, split_cycle=0.1), 0.0),
+                    (VoltageCommand(amplitude=17.5, differential=-2.0, bias=3.0, split_cycle=-0.12), 0.0123)):
+        st[S["amplitude"]], st[S["differential"]], st[S["bias"]] = cmd.amplitude, cmd.differential, cmd.bias
+        st[S["split_cycle"]], st[S["frequency"]], st[S["t0"]] = cmd.split_cycle, 34.0, t0
+        ctrl = np.zeros(3)
+        for t in np.linspace(t0, t0 + 2 / 34.0, 257):
+            drive_step(st, ctrl, 2, 0, SUPPLY_V, t)
+            assert (ctrl[2], ctrl[0]) == pytest.approx(waveform(cmd, t - t0), rel=1e-12, abs=1e-12)
+            assert ctrl[1] == 0.0
+
+
 def test_the_voltage_waveform_is_flappys():
     c = VoltageCommand(amplitude=10.0, differential=1.0, bias=0.5, split_cycle=0.1)
     T = 1 / 34.0

@@ -194,6 +194,19 @@ def _fingerprint(c, d, nbody, O):
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
+def drive_step(st, ctrl, left, right, supply, t):
+    """The drive of one step: both motors' voltages (V) of the command in the state header ``st`` (amplitude,
+    differential, bias, split cycle, frequency, time origin) at time ``t`` (s) into ``ctrl[left]`` and
+    ``ctrl[right]``, clipped to +-``supply`` V (drive.waveform's law; ``flapsim bench`` times it alone)."""
+    f = st[P_FREQ]
+    T = 1.0 / f
+    tp = (t - st[P_T0]) % T
+    A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
+    ctrl[left] = motor_voltage(A + dA, 0.5 - split, bias, f, tp, supply)
+    ctrl[right] = motor_voltage(A - dA, 0.5 + split, bias, f, tp, supply)
+
+
+@numba.njit(nogil=True, cache=True, error_model="numpy")
 def _step(m, d, instance, O):
     a = _constants_addr(m, O)
     if a == 0:
@@ -228,15 +241,8 @@ def _step(m, d, instance, O):
     dt = t - st[P_TPREV] if have else 0.0
     # the drive: the robot's voltage waveform (drive.waveform), held over the step
     if st[P_DRIVE] == DRIVE_VOLTAGE:
-        nu = int(c[C_NU])
-        ctrl = _f64(_load_ptr(d + O[O_CTRL]), nu)
         mo = int(c[C_OFF_MOTORS])
-        f = st[P_FREQ]
-        T = 1.0 / f
-        tp = (t - st[P_T0]) % T
-        A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
-        ctrl[int(c[mo])] = motor_voltage(A + dA, 0.5 - split, bias, f, tp, c[C_SUPPLY])
-        ctrl[int(c[mo + 1])] = motor_voltage(A - dA, 0.5 + split, bias, f, tp, c[C_SUPPLY])
+        drive_step(st, _f64(_load_ptr(d + O[O_CTRL]), int(c[C_NU])), int(c[mo]), int(c[mo + 1]), c[C_SUPPLY], t)
     # the wind: steady + a smooth-edged gust (flapsim.scenario.WindProfile)
     wind = st[P_WNOW:P_WNOW + 3]  # (a slot of the state: nothing is allocated per step)
     up = gust_ramp(t, st[P_GT0], st[P_GDUR])
