@@ -8,9 +8,10 @@ on top of the trim command rather than the whole command:
     action = trim + scale * a,   a in [-1, 1]^4   (ResidualTrim below; scale in V, V, V and cycles)
 
 The run prints the mean return and episode length of the deterministic policy before and after training, with
-the trim command alone and with random actions as references, on five episodes the training never sees.  With
+the trim command alone and with random residuals as references, on five episodes the training never sees (an
+episode of 2 s holds up to 137 actions: it ends once its clock reaches the limit).  With
 the defaults (20480 steps, about 8 minutes of wall time on one CPU core) the trained policy stays up longer than
-the trim command alone (mean 107 against 88 actions of 136, return 38.4 against 23.0, seed 0); it does not yet
+the trim command alone (mean 107 against 88 actions of 137, return 38.4 against 23.0, seed 0); it does not yet
 hover: that takes far more samples, where flapsim's LQR (flapsim hover) needs none.
 
     python examples/learn_hover_sb3.py [--timesteps N] [--seconds S] [--episodes E] [--seed K]
@@ -19,6 +20,7 @@ Needs the rl extra (Stable-Baselines3 and PyTorch): pip install "flapsim[rl]".
 """
 
 import argparse
+import math
 import time
 
 import gymnasium as gym
@@ -95,8 +97,8 @@ def main(argv=None) -> int:
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     eval_env.action_space.seed(args.seed)
     rows = [("trim command", *evaluate(eval_env, lambda obs: zero, args.episodes, eval_seed)),
-            ("random actions", *evaluate(eval_env, lambda obs: eval_env.action_space.sample(), args.episodes,
-                                         eval_seed))]
+            ("random residuals", *evaluate(eval_env, lambda obs: eval_env.action_space.sample(), args.episodes,
+                                           eval_seed))]
 
     def ppo(obs):
         return model.predict(env.normalize_obs(obs), deterministic=True)[0]
@@ -109,7 +111,7 @@ def main(argv=None) -> int:
     rows.append((f"PPO, {args.timesteps} steps", *evaluate(eval_env, ppo, args.episodes, eval_seed)))
     print(f"trained in {wall:.0f} s of wall time")
     print(f"{'policy':<22} {'mean return':>11} {'mean length':>11}  ({args.episodes} episodes of up to "
-          f"{args.seconds:g} s, {int(round(args.seconds / DT))} actions)")
+          f"{args.seconds:g} s, {math.ceil(args.seconds / DT - 1e-9)} actions)")
     for name, ret, length in rows:
         print(f"{name:<22} {ret:11.2f} {length:11.1f}")
     env.close()

@@ -125,6 +125,23 @@ def test_compiled_lift_and_drag_are_the_component_forces_projected():
             assert not lift[[0, 2]].any() and not by[:, :, [0, 2]].any()  # only step 1 written
 
 
+def test_lift_and_drag_without_numba_loaded_are_the_same(monkeypatch):
+    """lift_and_drag_into's numpy branch (a reference session in a process that has not imported numba) against
+    its compiled one."""
+    from flapsim.coupling import session
+
+    for m, d, aero in _applied_at((0.7, 3.3)):
+        ws = aero.wing("robofly")
+        fast, plain = [np.zeros(2) for _ in range(2)], [np.zeros(2) for _ in range(2)]
+        by_fast, by_plain = np.zeros((2, 6, 2)), np.zeros((2, 6, 2))
+        ws.lift_and_drag_into(1, -1.0, *fast, by_fast)
+        with monkeypatch.context() as mp:
+            mp.setattr(session, "fastpath", None)
+            ws.lift_and_drag_into(1, -1.0, *plain, by_plain)
+        np.testing.assert_allclose(np.concatenate([*plain, by_plain.ravel()]),
+                                   np.concatenate([*fast, by_fast.ravel()]), rtol=1e-12, atol=1e-15)
+
+
 def test_wrench_is_moved_to_the_centre_of_mass():
     for m, d, aero in _applied_at((0.7, 2.1, 3.3)):
         pass
@@ -379,7 +396,8 @@ def test_the_model_loads_in_plain_mujoco_and_dm_control_and_steps_without_warnin
 
 def test_a_layout_reaching_outside_its_buffers_applies_nothing_and_says_so():
     """The compiled step reads its slots through raw pointers (no bounds check, no reference count): a layout whose
-    last slot lies past the end of its state buffer must be refused before anything is read or written."""
+    last slot lies past the end of either buffer, or a buffer that is not contiguous float64s, must be refused
+    before anything is read or written."""
     from flapsim.coupling import fastpath
 
     m = load()
@@ -396,5 +414,14 @@ def test_a_layout_reaching_outside_its_buffers_applies_nothing_and_says_so():
     arena.state[:] = before
     short = arena.state[:-1].copy()  # one value short: the last slot (w_N) would end past the buffer
     bits = fastpath.session_step(*args, short, arena.layout, arena.status)
-    assert bits & fastpath.BAD_LOADS and np.all(d.xfrc_applied == 0.0)
+    assert bits & fastpath.BAD_LAYOUT and np.all(d.xfrc_applied == 0.0)
     assert np.array_equal(short, before[:-1])  # nothing of the state was touched
+    d.xfrc_applied[:] = 1.0
+    bits = fastpath.session_step(*args[:-1], arena.constants[:-1].copy(), arena.state, arena.layout, arena.status)
+    wing = int(arena.layout[0, 6])  # the constants' last slot (e_ref): the wing's wrench zero, the rest untouched
+    assert bits & fastpath.BAD_LAYOUT and not d.xfrc_applied[wing].any()
+    assert np.all(np.delete(d.xfrc_applied, wing, axis=0) == 1.0)
+    assert np.array_equal(arena.state, before)
+    strided = np.repeat(arena.state, 2)[::2]  # the same values, 16-byte strides: raw views would misread them
+    bits = fastpath.session_step(*args, strided, arena.layout, arena.status)
+    assert bits & fastpath.BAD_LAYOUT and np.array_equal(strided, before)

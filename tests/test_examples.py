@@ -32,8 +32,8 @@ def test_the_gymnasium_example_rolls_out_both_policies():
     rows = [m.groups() for m in (re.match(r"(trim command|random actions)\s+(\d+)\s+(-?[\d.]+)\s+(\d+)\s", line)
                                  for line in out.splitlines()) if m]
     assert [r[0] for r in rows] == ["trim command", "random actions"], out
-    for _, _, ret, steps in rows:  # every step's reward lies in (-6, 1]
-        assert 1 <= int(steps) <= 21 and -6 * int(steps) < float(ret) <= int(steps), out
+    for _, _, ret, steps in rows:  # every step's reward lies in [-effort_weight * 4, 1] = [-0.04, 1] on the robot
+        assert 1 <= int(steps) <= 21 and -0.04 * int(steps) <= float(ret) <= int(steps), out
 
 
 def test_tune_and_record_writes_a_scenario_and_a_recording(tmp_path):
@@ -46,8 +46,9 @@ def test_tune_and_record_writes_a_scenario_and_a_recording(tmp_path):
 def test_the_stable_baselines3_example_trains_and_evaluates_each_policy():
     pytest.importorskip("stable_baselines3")  # the rl extra (PyTorch): not part of the test install
     out = _run("learn_hover_sb3.py", "--timesteps", "64", "--seconds", "0.3", "--episodes", "1")
-    rows = [m.groups() for m in (re.match(r"(trim command|random actions|PPO, untrained|PPO, 64 steps)\s+"
+    rows = [m.groups() for m in (re.match(r"(trim command|random residuals|PPO, untrained|PPO, 64 steps)\s+"
                                           r"(-?[\d.]+)\s+([\d.]+)$", line) for line in out.splitlines()) if m]
-    assert [r[0] for r in rows] == ["trim command", "random actions", "PPO, untrained", "PPO, 64 steps"], out
-    for _, ret, length in rows:  # at most 21 actions in 0.3 s, each reward in (-6, 1]
-        assert 1 <= float(length) <= 21 and -6 * float(length) < float(ret) <= float(length), out
+    assert [r[0] for r in rows] == ["trim command", "random residuals", "PPO, untrained", "PPO, 64 steps"], out
+    assert "up to 0.3 s, 21 actions" in out
+    for _, ret, length in rows:  # at most 21 actions in 0.3 s, each reward in (-0.01 * 4, 1] (the task's effort)
+        assert 1 <= float(length) <= 21 and -0.04 * float(length) <= float(ret) <= float(length), out

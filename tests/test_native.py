@@ -180,6 +180,23 @@ def test_an_unbound_or_foreign_model_is_refused(robot):
         native.NativeAerodynamics(plain)
 
 
+def test_a_numeric_of_another_layout_version_applies_nothing_and_check_says_so():
+    """A saved model whose flapsim.native numeric another version wrote (its state laid out otherwise) must not be
+    stepped through this version's raw views: nothing applied, and check() names it."""
+    hb = Hummingbird("robot", backend="compiled")
+    m = native.compile_model(mujoco.MjSpec.from_file(str(hb.model_file)))
+    na = native.NativeAerodynamics(m)
+    d = _start(m, na)
+    na.step(d, 20)
+    adr = int(m.numeric_adr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, native.NUMERIC)])
+    m.numeric_data[adr + native.C["version"]] = native.VERSION - 1.0
+    steps, ctrl = na.state(d)[native.S["steps"]], d.ctrl.copy()
+    mujoco.mj_step(m, d, nstep=5)
+    assert na.state(d)[native.S["steps"]] == steps and np.array_equal(d.ctrl, ctrl)  # no step, no drive
+    with pytest.raises(RuntimeError, match="another flapsim version"):
+        na.check(d)
+
+
 def test_a_state_changed_after_the_forward_that_fixed_its_loads_is_an_error(robot):
     _, m, na = robot
     d = _start(m, na)

@@ -16,9 +16,12 @@ import numpy as np
 from ..aero.compiled import aero_step
 from .rawmem import f64_view
 
-__all__ = ["wing_step", "session_step", "lift_and_drag", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS"]
+__all__ = ["wing_step", "session_step", "lift_and_drag", "Arena", "OK", "REVERSAL", "BAD_KINEMATICS", "BAD_LOADS",
+           "BAD_LAYOUT"]
 
-OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS = 0, 1, 2, 4
+#: Status bits of a wing's step.  BAD_LAYOUT: its slots do not fit the buffers handed in (a bug, not physics):
+#: nothing was read or written.
+OK, REVERSAL, BAD_KINEMATICS, BAD_LOADS, BAD_LAYOUT = 0, 1, 2, 4, 8
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -242,13 +245,16 @@ def session_step(xpos, xmat, cvel, subtree_com, xipos, xfrc_applied, qacc, qfrc_
         qfrc_applied[stab_dofs[j]] = stab_torque[j]
     any_status = 0
     cp, bp = cbuf.ctypes.data, buf.ctypes.data  # the slots are raw views (_v): the buffers outlive this call
+    # raw views need each buffer to be contiguous float64s (8-byte strides); the layout (Arena's: ordered slots,
+    # each wing's after the last) must then end inside each buffer, which its last slot shows
+    dense = cbuf.strides[0] == 8 and buf.strides[0] == 8
     for k in range(layout.shape[0]):
         L = layout[k]
         n, kw, kk, K, M, cap = L[0], L[1], L[2], L[3], L[4], L[5]
         o = L[_NH:]
-        if o[_EREF] + 3 > cbuf.shape[0] or o[_WN] + n > buf.shape[0]:  # each buffer's last slot: nothing outside
-            status[k] = BAD_LOADS
-            any_status |= BAD_LOADS
+        if not dense or o[_EREF] + 3 > cbuf.shape[0] or o[_WN] + n > buf.shape[0]:
+            status[k] = BAD_LAYOUT
+            any_status |= BAD_LAYOUT
             for j in range(6):
                 xfrc_applied[L[6], j] = 0.0
             continue

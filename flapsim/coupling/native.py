@@ -64,9 +64,11 @@ S = {name: i for i, name in enumerate((
 NS = 64  # header size
 assert len(S) <= NS
 #: Error bits in S["error"] (the first failure's bits; its time in S["error_t"]).
-ERR_KINEMATICS, ERR_LOADS = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+ERR_KINEMATICS, ERR_LOADS, ERR_LAYOUT = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS, fastpath.BAD_LAYOUT
 #: The state changed after this step's loads were computed (an mj_forward, then a new qpos/qvel, then mj_step).
 ERR_STALE = 64
+#: The model's numeric was written by another version of this layout (a saved model not bound again).
+ERR_VERSION = 128
 DRIVE_NONE, DRIVE_VOLTAGE = 0.0, 1.0
 
 # the constants numeric: a header, then the layout table, stabiliser dofs and inertias, motor ids, constants
@@ -121,7 +123,7 @@ P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gu
 P_LIFT, P_WORK, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "fingerprint", "first"))
 P_HOLD, P_HQADR, P_HVADR, P_HQ, P_HV = S["hold"], S["hold_qadr"], S["hold_vadr"], S["hold_q0"], S["hold_v0"]
 P_WNOW = S["wind_now_x"]
-_BADK, _BADL = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS
+_BADK, _BADL, _BADLAY = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS, fastpath.BAD_LAYOUT
 
 
 @numba.njit(nogil=True, cache=True)
@@ -214,6 +216,14 @@ def _step(m, d, instance, O):
     c = _f64(a, NC)
     if c[C_READY] == 0.0:
         return  # prepared but not bound yet: apply nothing
+    if c[C_VERSION] != VERSION:  # another layout's numeric: refused, and said by check() (the header's error
+        # slots are the same in every version)
+        psadr = numba.carray(_i32p(_load_ptr(m + O[O_PSADR])), instance + 1)[instance]
+        head = _f64(_load_ptr(d + O[O_PS]) + 8 * psadr, NS)
+        if head[P_ERR] == 0.0:
+            head[P_ERRT] = numba.carray(_f64p(d + O[O_TIME]), 1)[0]
+        head[P_ERR] = float(int(head[P_ERR]) | ERR_VERSION)
+        return
     c = _f64(a, int(c[C_OFF_CONST]) + int(c[C_NCONST]))
     psadr = numba.carray(_i32p(_load_ptr(m + O[O_PSADR])), instance + 1)[instance]
     st = _f64(_load_ptr(d + O[O_PS]) + 8 * psadr, int(c[C_NSTATE]))
@@ -285,8 +295,8 @@ def _step(m, d, instance, O):
                  + xfrc[b, 3] * wx + xfrc[b, 4] * wy + xfrc[b, 5] * wz) * h
     st[P_LIFT] += lift * h
     st[P_WORK] += work
-    if (bits & (_BADK | _BADL)) != 0 and st[P_ERR] == 0.0:
-        st[P_ERR] = float(bits & (_BADK | _BADL))
+    if (bits & (_BADK | _BADL | _BADLAY)) != 0 and st[P_ERR] == 0.0:
+        st[P_ERR] = float(bits & (_BADK | _BADL | _BADLAY))
         st[P_ERRT] = t
     st[P_STATUS] = float(int(st[P_STATUS]) | bits)
     st[P_STEPS] += 1.0
@@ -609,6 +619,13 @@ class NativeAerodynamics:
                 f"the state was changed after the mj_forward at t = {st[S['error_t']]:.6g} s that computed that "
                 "step's aerodynamic loads (the native step computes them once per step, at the first mj_forward): "
                 "set qpos/qvel before calling mj_forward, or call mj_resetData")
+        if err & ERR_VERSION:
+            raise RuntimeError("this model's flapsim.native numeric was written by another flapsim version (a saved "
+                               "model): bind it again with NativeAerodynamics(model) before stepping it; nothing "
+                               "was applied")
+        if err & ERR_LAYOUT:
+            raise RuntimeError(f"at t = {st[S['error_t']]:.6g} s the native step found its wing state not matching "
+                               "its layout (a bug: please report it); nothing was applied from then on")
         if err:
             what = "kinematics" if err & ERR_KINEMATICS else "load"
             raise NonFiniteForceError(f"a wing's {what} became non-finite at t = {st[S['error_t']]:.6g} s; "

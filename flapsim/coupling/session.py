@@ -557,6 +557,9 @@ class Aerodynamics:
                                           self._stab_inertia, self._stab_torque))
         self._any_status = self._arena.step(*views[1], self._have_prev, self._wind_now, dt)
         if self._any_status:  # a reversal, or a failure to report
+            if self._any_status & fastpath.BAD_LAYOUT:
+                raise RuntimeError("flapsim's compiled step found its wing state buffers not matching their layout "
+                                   "(a bug: please report it); nothing was applied")
             for w, st in zip(self.wings, self._status):
                 if st & fastpath.BAD_KINEMATICS:
                     raise NonFiniteForceError(f"wing '{w.name}' at t = {t:.6g} s: its kinematics became non-finite")
