@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Case", "TUNABLE", "rollout", "tune", "LocalBackend", "RayBackend", "parse_cases", "write_scenario"]
+__all__ = ["Case", "TUNABLE", "rollout", "rollout_batch", "tune", "LocalBackend", "RayBackend", "parse_cases",
+           "write_scenario"]
 
 #: Gains searched, per controller kind: (name, lower bound, upper bound) in the gains' own units.
 TUNABLE = {
@@ -136,6 +137,12 @@ def rollout(job: tuple) -> dict:
     return {"cost": cost, "position_rms_m": rms, "tilt_rms_deg": tilt, "effort": effort}
 
 
+def rollout_batch(jobs: list) -> list:
+    """:func:`rollout` of each job, one after another in this process, results in order: what one Ray task runs
+    (the batch ships once, and its worker's trim cache is warmed once for all its jobs)."""
+    return [rollout(j) for j in jobs]
+
+
 class LocalBackend:
     """Rollouts on ``workers`` local processes (spawned: nothing shared; each keeps its trim cache)."""
 
@@ -156,13 +163,19 @@ class LocalBackend:
 
 
 class RayBackend:
-    """Rollouts as Ray tasks.  ``address``: a cluster's (``ray://host:10001`` or ``host:6379``), or ``"local"``
-    to start a Ray instance on this machine's loopback with ``workers`` CPUs.  flapsim must be installed on
-    every node (the same version)."""
+    """Rollouts as Ray tasks, shipped in batches.  ``address``: a cluster's (``ray://host:10001`` or
+    ``host:6379``), or ``"local"`` to start a Ray instance on this machine's loopback with ``workers`` CPUs.
+    ``batch``: rollouts per Ray task (each task runs :func:`rollout_batch`); None (default): as many as gives
+    about two tasks per CPU of the cluster, so that a slow batch does not hold the others up.  flapsim must be
+    installed on every node (the same version).  ``last_batches``: the batch sizes of the last :meth:`map`."""
 
     name = "ray"
 
-    def __init__(self, address: str = "local", workers: int = 2):
+    def __init__(self, address: str = "local", workers: int = 2, batch: int | None = None):
+        if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int) or batch < 1):
+            raise ValueError(f"batch (rollouts per Ray task) must be an integer >= 1 or None, got {batch!r}")
+        self.batch = batch
+        self.last_batches: list[int] = []
         try:
             import ray
         except ImportError:
@@ -174,12 +187,19 @@ class RayBackend:
                          log_to_driver=False, configure_logging=False)
             else:
                 ray.init(address=address, log_to_driver=False)
-        self._remote = ray.remote(rollout)
+        self._remote = ray.remote(rollout_batch)
 
     def map(self, fn, jobs):
         if fn is not rollout:
             raise ValueError("RayBackend runs flapsim.tune.rollout only")
-        return self._ray.get([self._remote.remote(j) for j in jobs])
+        jobs = list(jobs)
+        size = self.batch
+        if size is None:
+            cpus = max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+            size = max(1, math.ceil(len(jobs) / (2 * cpus)))
+        chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+        self.last_batches = [len(c) for c in chunks]
+        return [r for part in self._ray.get([self._remote.remote(c) for c in chunks]) for r in part]
 
     def close(self) -> None:
         self._ray.shutdown()

@@ -54,14 +54,23 @@ def test_local_and_ray_backends_give_the_same_result_for_the_same_seeds():
         a = tune.tune(**SMALL, generations=1, population=2, backend=local)
     finally:
         local.close()
-    ray_backend = tune.RayBackend("local", workers=2)  # a Ray instance on loopback
+    with pytest.raises(ValueError, match="batch"):
+        tune.RayBackend("local", workers=2, batch=0)  # (refused before Ray starts)
+    ray_backend = tune.RayBackend("local", workers=2, batch=2)  # a Ray instance on loopback; two rollouts a task
     try:
         b = tune.tune(**SMALL, generations=1, population=2, backend=ray_backend)
+        shipped = ray_backend.last_batches
+        ray_backend.batch = None  # the default: about two tasks per CPU (2 here)
+        jobs = [("cascaded", {"attitude_hz": 1.5 + 0.1 * k}, tune.Case("tilt", 0), 0.05, 0.0) for k in range(5)]
+        batched = ray_backend.map(tune.rollout, jobs)
+        auto = ray_backend.last_batches
     finally:
         ray_backend.close()
     assert b["backend"] == "ray" and a["backend"] == "local"
-    assert a["best"] == b["best"] and a["before"] == b["before"]  # bit for bit
+    assert a["best"] == b["best"] and a["before"] == b["before"]  # bit for bit, the batches' results in order
     assert a["history"] == b["history"]
+    assert shipped == [2]  # the generation's two rollouts went as one task
+    assert auto == [2, 2, 1] and batched == [tune.rollout(j) for j in jobs]  # in order, as run one by one
 
 
 def test_the_default_tunes_the_controller_the_cases_fly(monkeypatch, capsys, tmp_path):
