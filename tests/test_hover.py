@@ -119,8 +119,8 @@ def trimmed():
 
 def test_trim_balances_the_weight(trimmed):
     """The default vehicle is the robot: its trim is a voltage (within Flappy's 18 V supply), to its tolerance
-    (0.5 % of the weight: its two-wingbeat mean force scatters by about that, trim.TRIM_TOLERANCE); the trim
-    accepts up to ten times the tolerance when Newton's method stalls on that scatter."""
+    (0.5 % of the weight, trim.TRIM_TOLERANCE: its evaluations fly two wingbeats free on pitch stops met at
+    MuJoCo's steps); the trim accepts up to ten times the tolerance when Newton's method stalls there."""
     assert np.max(np.abs(trimmed.residual[:3])) < 0.05 * trimmed.weight
     assert np.max(np.abs(trimmed.residual[3:])) < 0.05 * trimmed.weight * 0.01
     assert 0.0 < trimmed.command.amplitude < 18.0
@@ -248,11 +248,10 @@ def test_open_loop_hover_diverges_in_pitch(flown):
 
 
 @pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR the robot does not swing with its "
-                   "linear model's unstable longitudinal mode (period 0.80 s): at seed 0 it tips over in pitch "
-                   "(log-linear doubling 0.30 s), at seed 1 it turns away in yaw (0.25 s), at seed 2 it tips over in "
-                   "pitch in one go (0.15 s): the frozen "
-                   "command is not on an exact periodic orbit; open in issue 12's shooting trim (frozen from the "
-                   "orbit start it swings with the mode's period: tests/test_orbit.py)")
+                   "linear model's unstable longitudinal mode (period 0.82 s): at seeds 0, 1 and 2 it tips over in "
+                   "pitch without a swing (log-linear doubling 0.311, 0.314 and 0.313 s, the mode's 0.339 s): the "
+                   "frozen command is not on an exact periodic orbit; open in issue 12's shooting trim "
+                   "(tests/test_orbit.py has the same from the orbit start)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(
@@ -291,7 +290,7 @@ def test_a_user_controller_plugs_in():
     ctl = Hold()
     r = sim.run(dataclasses.replace(scenario_mod.load("hover"), seconds=0.2), controller=ctl)
     assert ctl.calls == pytest.approx(0.2 * 34, abs=1)
-    assert r.summary["sim_s"] == pytest.approx(0.2)
+    assert r.summary["sim_s"] == pytest.approx(0.2, abs=1.5e-4)  # (whole steps of the model's timestep)
 
 
 @pytest.mark.filterwarnings("ignore:flapsim. .* steps per wingbeat:RuntimeWarning")

@@ -139,6 +139,38 @@ def test_hover_trim_against_the_robots_published_figures(trimmed):
     assert 0.75 < swing.max() < 0.7854 + 0.06, swing.max()
 
 
+def test_held_at_its_trim_the_robots_wingbeats_repeat(trimmed):
+    """The robot's timestep is a whole number of steps per wingbeat (robot.xml: 1/(34 x 294) s), so that its
+    stepped simulation is periodic over a wingbeat: held at the trim pose, the per-wingbeat mean lift settles
+    to a periodic motion (its change from one wingbeat to the next falls below 1e-7 of the lift by the 40th;
+    measured 1e-9 by the 68th).  At 1e-4 s (294.12 steps a wingbeat) it kept wandering by 0.35 % (1.4 % peak to
+    peak over wingbeats 11-68): the same check, run at that step, is the control that makes this one able to
+    fail."""
+    def lifts(timestep=None):
+        hb = Hummingbird("robot", engine="native")
+        m, d = hb.model, hb.data
+        if timestep is not None:
+            m.opt.timestep = timestep
+        n = int(round(1 / (34.0 * m.opt.timestep)))
+        hb.reset(trimmed.command, rpy=(0.0, trimmed.body_pitch, 0.0))
+        hb.native.hold(d, hb._free_joint, qvel=np.zeros(6))  # (MuJoCo holds the body inside each step)
+        wings = [w.body for w in hb.aero.wings]
+        out = []
+        for _ in range(40):
+            total = 0.0
+            for _ in range(n):
+                hb.native.step(d)
+                total += float(d.xfrc_applied[wings, 2].sum())
+            out.append(total / n)
+        return np.array(out)
+
+    assert 1 / (34.0 * Hummingbird("robot").model.opt.timestep) == pytest.approx(294, abs=1e-9)
+    lift = lifts()
+    assert abs(lift[-1] - lift[-2]) < 1e-7 * abs(lift[-1]), np.diff(lift[-4:])
+    lift_old = lifts(1e-4)
+    assert np.std(lift_old[10:]) > 1e-3 * abs(np.mean(lift_old[10:]))
+
+
 def test_randomised_robots_have_flappys_spread_and_each_seed_its_own():
     from flapsim.hover.vehicle import randomize_robot
 

@@ -835,7 +835,8 @@ class WingAero:
         lies within this step.  The reversal's instant, and with it the indicial restart, the stroke's
         duration and the wake that the step sees, then move continuously with the wing's motion: placed
         at the step that detects it, they jumped by a whole step as the motion moved across a step's end
-        (the robot held at its trim pose: per-wingbeat lift varying by 0.52 %, now 0.33 %).  Still booked
+        (the robot held at its trim pose, at the 1e-4 s step: per-wingbeat lift varying by 0.52 %, then 0.33 %;
+        at its whole number of steps per wingbeat, robot.xml, its wingbeats repeat).  Still booked
         per step: which filament the reversal step's shed vorticity joins, and to which stroke its lift
         impulse and stroke angle count (Descent.MOMENTUM and WAKELESS_MOMENTUM read those).
         """

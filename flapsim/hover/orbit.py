@@ -15,17 +15,22 @@ deg and its velocity changes by 18.6 mm/s in four wingbeats, where after the hel
 deg and its velocity changes by 117 mm/s.
 
 It is a state on the closed-loop motion, not an exact periodic orbit.  What a shooting trim meets (scratch
-scripts, Newton's method with finite-difference Jacobians; the figures are in the project's issue tracker):
+scripts, Newton's method with central finite-difference Jacobians; the figures are in the project's issue
+tracker):
 
-* one wingbeat is 294.12 steps of 0.1 ms, so the simulation's own period is 17 wingbeats (5000 steps);
-* over one wingbeat (294 steps), Newton on the body's state and the four inputs converges quadratically to
-  1e-12, but that is not an orbit of the stepped simulation;
-* over 17 wingbeats the frozen robot diverges (pitch doubling 0.20 s): from the settled state, its body
-  rates change by 1.4 rad/s; Newton with backtracking on the body and the inputs (12 unknowns) stalled at
-  residuals of 0.02-0.3 (0.012 on wingbeat means), and with the wings' joints too (20) it wandered between
-  0.85 and 7 until MuJoCo reset the diverged simulation;
-* the pitch stops engage on MuJoCo's steps: a start pitched 3e-4 rad more made the body's pitch rate five
-  wingbeats later jump by 0.15 rad/s where one step's contact moved.
+* the robot's timestep is 1/(34 x 294) s (robot.xml), so the stepped simulation is periodic over one
+  wingbeat: held at its trim pose the robot's per-wingbeat lift repeats to 1e-8 after 40 wingbeats (at
+  1e-4 s, 294.12 steps a wingbeat, its simulation's period was 17 wingbeats, and the lift wandered by 0.36 %);
+* over one wingbeat from mid-stroke, Newton on the body's state, the wing joints' and the four inputs (20
+  unknowns; position and heading are neutral) with the wake carried as it is converges quadratically, to
+  7e-13 in three steps (from a reversal it does not: a stroke angle moved by +-1e-6 rad moves the state a
+  wingbeat on by the same amount whatever the size of the move, as the reversal's detection changes step);
+* but the wake is then not periodic: flown on with the command frozen, the loads change by 2e-3 N (of 2.6 N)
+  from one wingbeat to the next, and the robot leaves as from the settled state;
+* taking the wake each time from the end of the flight (over 1 or 8 wingbeats) and solving again, the loads'
+  change from one wingbeat to the next fell to 1.3e-4 N and then grew, the inputs drifting; Newton on the
+  wake's own fixed point (the wingbeat replayed from the same body state until its loads repeat, to 3e-10 N)
+  did not converge in four steps (residual 0.08, 0.14, 0.035, 0.013, 0.031).
 
 The robot variant only (its voltage drive has no memory beyond the command; the servo variants' wingbeat
 pattern latches and blends its commands).

@@ -9,7 +9,9 @@
        SI units; the frames are the URDF's (x forward, z up, the stroke axis along z). -->
   <compiler angle="radian" autolimits="true"/>
   <!-- air at 20 C: 1.204 kg/m^3, 1.8e-5 Pa s; flapsim reads the density and turns MuJoCo's fluid model off -->
-  <option timestep="1e-4" integrator="implicitfast" density="1.204" viscosity="1.8e-5"/>
+  <!-- timestep 1/(34 Hz x 294): a whole number of steps per wingbeat, so that the stepped simulation is
+       periodic over one wingbeat (at 1e-4 s a wingbeat was 294.12 steps and the wake never repeated) -->
+  <option timestep="0.00010004001600640257" integrator="implicitfast" density="1.204" viscosity="1.8e-5"/>
   <include file="hummingbird_wing.xml"/>
 
   <default>
