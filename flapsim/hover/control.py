@@ -437,12 +437,31 @@ class CascadedHover:
         self.inertia = np.asarray(inertia, dtype=float)
         self.mass = float(mass)
 
+    #: The heading error the yaw loop acts on is clipped to this, rad.
+    YAW_ERROR_CLIP = 0.3
+
     def reset(self, trim: Trim, setpoint: Setpoint) -> None:
         self.trim = trim
         self._alloc = np.linalg.inv(trim.derivatives)  # (F_z, M_x, M_y, M_z) -> inputs
         self._int = np.zeros(3)
         self._ref = None  # reference model state: position, velocity (m, m/s)
         self.last = {}
+
+    def _allocate(self, wanted: np.ndarray) -> np.ndarray:
+        """Input changes (amplitude, differential, bias, split cycle) for the wanted changes of thrust (N) and
+        moments (N m), yaw last: where the split cycle saturates (a randomised robot's yaw moment can lie beyond
+        its reach), the other three inputs are solved again with the split held at its limit, so that thrust,
+        roll and pitch still get what they asked for (with the plain inverse the split's saturation left the
+        cross-coupling it was to cancel in roll and pitch, and seeds 0 and 2 tumbled)."""
+        du = self._alloc @ wanted
+        c = self.trim.command
+        lo, hi = type(c).LIMITS["split_cycle"]
+        split = min(max(c.split_cycle + du[3], lo), hi) - c.split_cycle
+        if split != du[3]:
+            D = self.trim.derivatives
+            du[:3] = np.linalg.solve(D[:3, :3], wanted[:3] - D[:3, 3] * split)
+            du[3] = split
+        return du
 
     def _reference(self, sp: np.ndarray, start: np.ndarray, dt: float):
         """Position, velocity and acceleration of the reference model driven by the setpoint."""
@@ -478,21 +497,26 @@ class CascadedHover:
         ah = np.hypot(a[0], a[1])
         if ah > max_a:
             a[:2] *= max_a / ah
-        # desired attitude: tilt the thrust towards the desired horizontal acceleration (yaw frame)
-        cy, sy = math.cos(sp.yaw), math.sin(sp.yaw)
+        # desired attitude: tilt the thrust towards the desired horizontal acceleration, in the frame of the
+        # measured heading; the heading's own error, clipped, goes to the yaw loop alone (as the LQR's: a robot
+        # whose yaw moment the split cycle cannot null turns, and its tilt commands still point where it flies)
+        R = r.rotation
+        heading = math.atan2(R[1, 0], R[0, 0])
+        cy, sy = math.cos(heading), math.sin(heading)
         ax_b, ay_b = cy * a[0] + sy * a[1], -sy * a[0] + cy * a[1]
         pitch_des = self.trim.body_pitch + math.atan2(ax_b, G + a[2])
         roll_des = -math.atan2(ay_b, G + a[2])
-        R_des = _rpy_matrix(roll_des, pitch_des, sp.yaw)
-        R = r.rotation
+        R_des = _rpy_matrix(roll_des, pitch_des, heading)
         E = 0.5 * (R_des.T @ R - R.T @ R_des)
         e_R = np.array([E[2, 1], E[0, 2], E[1, 0]])  # attitude error, body frame
+        yaw_err = math.remainder(heading - sp.yaw, 2 * math.pi)
+        e_R[2] += min(max(yaw_err, -self.YAW_ERROR_CLIP), self.YAW_ERROR_CLIP)
         wa, wy = 2 * math.pi * g.attitude_hz, 2 * math.pi * g.yaw_hz
         kp = np.array([wa * wa, wa * wa, wy * wy])
         kd = np.array([2 * g.attitude_damping * wa] * 2 + [2 * g.yaw_damping * wy])
         M = self.inertia * (-kp * e_R - kd * r.gyro)
         thrust = self.mass * (G + a[2]) / max(R[2, 2], 0.5) - self.trim.weight
-        du = self._alloc @ np.array([thrust, M[0], M[1], M[2]])
+        du = self._allocate(np.array([thrust, M[0], M[1], M[2]]))
         c = self.trim.command
         cmd = c.changed(amplitude=du[0], differential=du[1], bias=du[2], split_cycle=du[3])
         self.last = {"position_error_m": e, "attitude_error_rad": e_R, "moment_Nm": M, "thrust_N": thrust,

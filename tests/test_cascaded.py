@@ -1,0 +1,60 @@
+"""The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from flapsim.hover.control import CascadedHover, Reading, Setpoint
+from flapsim.hover.drive import VoltageCommand
+from flapsim.hover.trim import Trim
+
+# d(F_z, M_x, M_y, M_z)/d(amplitude, differential, bias, split): the nominal robot's diagonal (model README)
+# with the cross-coupling of an asymmetric robot: the split cycle moves roll and pitch as well as yaw
+D = np.array([[2.4e-2, 0.0, 1e-4, 0.0],
+              [0.0, 1.2e-3, 0.0, 4e-3],
+              [1e-5, 0.0, 6.7e-4, -3e-3],
+              [0.0, 1e-5, 2e-5, 1.0e-2]])
+
+
+def _controller():
+    trim = Trim(VoltageCommand(amplitude=8.66), 0.0, np.zeros(6), D, 0.1221, 2, 0)
+    c = CascadedHover(mass=0.01245)
+    c.reset(trim, Setpoint())
+    return c
+
+
+def test_the_allocation_is_exact_and_gives_yaw_up_first_when_the_split_saturates():
+    """Within the limits the allocation is the inverse of the control derivatives; where the split cycle
+    saturates, the thrust, roll and pitch moments still come out as asked (D du, row by row), the split at its
+    limit, where the plain inverse, clipped, leaves the split's cross-coupling in roll and pitch."""
+    c = _controller()
+    small = np.array([1e-3, 1e-6, -1e-6, 1e-5])
+    np.testing.assert_allclose(D @ c._allocate(small), small, rtol=1e-12, atol=1e-15)
+    big = np.array([1e-3, 1e-6, -1e-6, 5e-3])  # yaw moment beyond the split's 0.15 reach (1.5e-3 N m)
+    du = c._allocate(big)
+    assert du[3] == pytest.approx(0.15)
+    np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
+    plain = np.linalg.solve(D, big)
+    plain[3] = 0.15
+    assert np.max(np.abs((D @ plain)[1:3] - big[1:3])) > 1e-4  # (what it replaces: far off in roll, pitch)
+
+
+def _reading(yaw: float, position) -> Reading:
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    R = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return Reading(0.0, np.asarray(position, dtype=float), np.zeros(3), R, np.zeros(3))
+
+
+def test_the_tilt_points_where_the_vehicle_must_go_whatever_its_heading():
+    """A vehicle turned 90 deg from its setpoint's heading, 2 cm short of it in world x: it must tilt towards
+    +x (world), which is its own -y: a roll, not the pitch that the setpoint's frame would ask for; the heading
+    error reaches the yaw loop only up to its clip (the yaw moment the same at 90 deg as at 0.3 rad)."""
+    c = _controller()
+    c.update(_reading(math.pi / 2, (-0.02, 0.0, 0.3)), Setpoint())
+    tilt = c.last["roll_des"], c.last["pitch_des"]
+    assert tilt[0] > 1e-3 and abs(tilt[1]) < 1e-9, tilt  # (a positive roll turns the body z towards body -y)
+    m90 = c.last["moment_Nm"][2]
+    c2 = _controller()
+    c2.update(_reading(0.3, (-0.02, 0.0, 0.3)), Setpoint())
+    assert m90 == pytest.approx(c2.last["moment_Nm"][2], rel=1e-2)  # (the tilts differ: a little in E_z)
