@@ -212,11 +212,13 @@ def _bounds(kind):
     return names, lo, hi
 
 
-def _defaults(kind) -> dict:
+def _defaults(kind, variant: str = "robot") -> dict:
+    """The gains a search starts from: the controller's defaults for the cases' vehicle (the cascaded
+    controller's per variant, :meth:`HoverGains.for_variant`; it started from the idealised variants' before)."""
     from .hover.control import HoverGains
     from .hover.linear import LQRWeights
 
-    d = dataclasses.asdict(HoverGains() if kind == "cascaded" else LQRWeights())
+    d = dataclasses.asdict(HoverGains.for_variant(variant) if kind == "cascaded" else LQRWeights())
     return {n: float(d[n]) for n, _, _ in TUNABLE[kind]}
 
 
@@ -231,10 +233,9 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
     if not (math.isfinite(seconds) and 0 < seconds <= 60):
         raise ValueError(f"seconds must lie in (0, 60], got {seconds!r}")
     cases = list(cases)
-    for case in cases:  # every case must load before any simulation work
-        _case_scenario(case)
+    scenarios = [_case_scenario(case) for case in cases]  # every case must load before any simulation work
     names, lo, hi = _bounds(kind)
-    x0 = _defaults(kind)
+    x0 = _defaults(kind, scenarios[0].variant if scenarios else "robot")
     if start:
         unknown = sorted(set(start) - set(names))
         if unknown:

@@ -50,7 +50,7 @@ def _tilt_change_deg(q0, q1):
 
 def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_release(found):
     """With the command frozen, four wingbeats after the start: from the held-body release at the trim the body
-    tips by tens of degrees (it had no recoil while held; measured 21.5 deg); from the orbit by about a degree."""
+    tips by tens of degrees (it had no recoil while held; measured 21.7 deg); from the orbit by about a degree."""
     cfg, tr, orb = found
     v = Hummingbird("robot", config=cfg)
     orbit.start(v, orb, position=(0.0, 0.0, 0.3))

@@ -38,6 +38,11 @@ def test_the_tuner_lowers_the_cost_and_saves_a_scenario_that_loads(tmp_path):
     finally:
         backend.close()
     assert r["before"]["gains"]["attitude_hz"] == pytest.approx(1.5)
+    from flapsim.hover.control import HoverGains
+
+    robot, generic = HoverGains.for_variant("robot"), HoverGains()
+    assert robot.position_damping != generic.position_damping  # (so that the next line can tell them apart)
+    assert r["before"]["gains"]["position_damping"] == pytest.approx(robot.position_damping)  # the cases' vehicle's
     assert r["best"]["cost"] < r["before"]["cost"]
     assert len(r["history"]) == 2 and r["history"][0]["rollouts"] == 4
     out = tune.write_scenario(tmp_path / "tuned.toml", "tilt", r)

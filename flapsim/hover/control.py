@@ -409,14 +409,17 @@ class HoverGains:
     def for_variant(cls, variant: str, **overrides) -> "HoverGains":
         """The default gains of a vehicle variant, with ``overrides``.
 
-        The robot (motor-driven, passive pitch) gets a slower attitude loop (2.5 Hz: at 4 Hz its pitch loop,
-        acting through the bias voltage, saturated at +-3.5 V in a limit cycle), more position integral
-        (0.4 Hz) and a 0.6 Hz position loop with damping 0.7: behind the robot's own sensors
-        (``Sensors.robot``: motion capture 30 ms late) a damping of 1.5 made the velocity loop as fast as the
-        attitude loop, and the robot rocked by 24-32 deg (hover RMS 4.8 cm); with these gains it rocks by
-        7-8 deg (hover RMS 1.3-1.4 cm).  Without that delay it flew well with either (README)."""
-        base = {"robot": {"attitude_hz": 2.5, "position_hz": 0.6, "position_damping": 0.7,
-                          "position_integral_hz": 0.4}}.get(variant, {})
+        The robot's (motor-driven, passive pitch, behind its own sensors: ``Sensors.robot``, motion capture
+        30 ms late) are the best of ``flapsim tune --controller cascaded`` with its default cases (tilt and
+        push, two seeds each, 1.5 s), as it printed them: attitude 3.39 Hz with damping 1.38, position
+        0.595 Hz with damping 1.62, position integral 0.135 Hz, altitude 1.08 Hz (README, "Hover").  Rounded to
+        two digits the same gains rocked the hover to 5.2 deg where these give 4.5 deg: the robot's closed
+        loop is that sensitive.  Its former gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7, integral
+        0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier (at the 0.1 ms step, in the
+        setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg."""
+        base = {"robot": {"attitude_hz": 3.39351, "attitude_damping": 1.38016, "position_hz": 0.594947,
+                          "position_damping": 1.61651, "position_integral_hz": 0.134557, "altitude_hz": 1.08176}
+                }.get(variant, {})
         return cls(**{**base, **overrides})
 
     def __post_init__(self) -> None:

@@ -2,17 +2,17 @@
 
 The trim (:mod:`flapsim.hover.trim`) flaps the wings with the body held, then releases it.  Released so, the
 robot is far from the motion it hovers on: its body had no recoil while held, so within four wingbeats of
-the release it tips by 21.5 deg with the trim's command (``python -m pytest tests/test_orbit.py -k drifts -s``).  Its
-free hover attitude also differs from the held-body trim's (body pitch -6.1 deg held; the free robot hovers within
-0.2 deg of upright: -0.11 deg).
+the release it tips by 21.7 deg with the trim's command (``python -m pytest tests/test_orbit.py -k drifts -s``).  Its
+free hover attitude also differs from the held-body trim's (body pitch -6.3 deg held; the free robot hovers within
+a degree of upright: +0.51 deg).
 
 :func:`find` flies the free robot in closed loop, with noise-free sensors and the LQR, at its setpoint for
 ``seconds`` (default 3 s: the start's transient is gone, the wake holds only strokes flown free), and keeps the
 whole simulation state at the next stroke reversal: body, drive, wing pitch and wake (the native engine's
 plugin state), with the command in force.  :func:`start` puts a vehicle on it, moved to a position and turned
-to an attitude.  From there the robot flies on as the free robot does: with the command frozen, it tips by 0.16
-deg and its velocity changes by 18.6 mm/s in four wingbeats, where after the held-body release it tips by 21.5
-deg and its velocity changes by 117 mm/s.
+to an attitude.  From there the robot flies on as the free robot does: with the command frozen, it tips by 0.20
+deg and its velocity changes by 15.9 mm/s in four wingbeats, where after the held-body release it tips by 21.7
+deg and its velocity changes by 118 mm/s.
 
 It is a state on the closed-loop motion, not an exact periodic orbit.  What a shooting trim meets (scratch
 scripts, Newton's method with central finite-difference Jacobians; the figures are in the project's issue
