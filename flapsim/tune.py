@@ -214,7 +214,8 @@ def _bounds(kind):
 
 def _defaults(kind, variant: str = "robot") -> dict:
     """The gains a search starts from: the controller's defaults for the cases' vehicle (the cascaded
-    controller's per variant, :meth:`HoverGains.for_variant`; it started from the idealised variants' before)."""
+    controller's per variant, :meth:`HoverGains.for_variant`; it started from the idealised variants' before).
+    With cases on several vehicles, the first case's."""
     from .hover.control import HoverGains
     from .hover.linear import LQRWeights
 
@@ -418,7 +419,7 @@ def main(args) -> int:
     print(f"tuned the {r['kind']} controller over {', '.join(r['cases'])} ({r['seconds']:g} s each), "
           f"{r['generations']} generations x {r['population']} candidates on {r['backend']}, {r['wall_s']:.0f} s")
     print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
-    print("best gains: " + ", ".join(f"{k} = {v:g}" for k, v in r["best"]["gains"].items()))
+    print("best gains: " + ", ".join(f"{k} = {v!r}" for k, v in r["best"]["gains"].items()))  # (all its digits)
     if write_error:
         print(f"flapsim tune: {write_error}", file=sys.stderr)
         return 1

@@ -17,8 +17,8 @@ D = np.array([[2.4e-2, 0.0, 1e-4, 0.0],
               [0.0, 1e-5, 2e-5, 1.0e-2]])
 
 
-def _controller():
-    trim = Trim(VoltageCommand(amplitude=8.66), 0.0, np.zeros(6), D, 0.1221, 2, 0)
+def _controller(split: float = 0.0):
+    trim = Trim(VoltageCommand(amplitude=8.66, split_cycle=split), 0.0, np.zeros(6), D, 0.1221, 2, 0)
     c = CascadedHover(mass=0.01245)
     c.reset(trim, Setpoint())
     return c
@@ -38,6 +38,21 @@ def test_the_allocation_is_exact_and_gives_yaw_up_first_when_the_split_saturates
     plain = np.linalg.solve(D, big)
     plain[3] = 0.15
     assert np.max(np.abs((D @ plain)[1:3] - big[1:3])) > 1e-4  # (what it replaces: far off in roll, pitch)
+
+
+@pytest.mark.parametrize("split", [-0.02, 1e-4])
+def test_with_a_trimmed_split_the_allocation_saturates_at_the_limits_themselves(split):
+    """A trim with its own split cycle (an orbit's is about 1e-4): within the limits the plain inverse,
+    bit for bit (no re-solve at round-off); beyond either limit the split stops at it, thrust, roll and pitch
+    as asked."""
+    c = _controller(split)
+    small = np.array([1e-3, 1e-6, -1e-6, 1e-5])
+    np.testing.assert_array_equal(c._allocate(small), c._alloc @ small)
+    for sign in (1.0, -1.0):
+        big = np.array([1e-3, 1e-6, -1e-6, sign * 5e-3])
+        du = c._allocate(big)
+        assert split + du[3] == pytest.approx(sign * 0.15, abs=1e-15)
+        np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
 
 
 def _reading(yaw: float, position) -> Reading:

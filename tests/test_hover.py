@@ -384,9 +384,9 @@ def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
 
 def test_the_cascaded_controller_holds_the_robot_behind_its_own_sensors():
     """Behind the robot's sensors (motion capture 30 ms late) the cascaded controller's robot gains hold the
-    hover (measured over 6 s: RMS 1.4 cm, rocking 8.0 deg); the idealised vehicles' position damping of 1.5 rocked
-    it by 24-32 deg (RMS 4.8 cm)."""
+    hover (measured over 6 s: RMS 1.21 cm, max tilt 4.5 deg, rocking 4.2 deg; its former gains rocked it by 8
+    deg at RMS 1.4 cm, and earlier a position damping of 1.5 rocked it by 24-32 deg)."""
     sc = dataclasses.replace(scenario_mod.load("hover"), controller_kind="cascaded", seconds=3.0)
     s = sim.run(sc).summary
     assert s["controller"] == "CascadedHover" and s["sensors"] == "robot"
-    assert s["position_rms_m"] < 0.03 and s["max_rocking_deg"] < 12.0, s
+    assert s["position_rms_m"] < 0.02 and s["max_rocking_deg"] < 7.0, s

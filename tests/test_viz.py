@@ -10,6 +10,7 @@ import pytest
 
 from flapsim import robofly
 from flapsim.coupling import Aerodynamics
+from flapsim.hover.vehicle import Hummingbird
 from flapsim.paths import model_path
 
 
@@ -169,7 +170,8 @@ def test_hover_recording_has_the_body_path_setpoint_and_commands(tmp_path):
     # the robot starts on its orbit, seconds into the simulation's clock: the recording counts scenario time,
     # as the run's own rows do (each point goes with the next logged row: within rrd_every steps of it)
     lag = np.sort(t) - r.t
-    assert np.all(lag > -1e-9) and np.all(lag < sc.rrd_every * 1e-4 + 1e-9), lag
+    h = Hummingbird(sc.variant).model.opt.timestep  # (the robot's: 1/(34 x 294) s)
+    assert np.all(lag > -1e-9) and np.all(lag < sc.rrd_every * h + 1e-9), lag
     assert r.summary["start"]["from"] == "orbit" and np.min(temporal["/plots/left/lift"][0]) < 1e-3
 
 

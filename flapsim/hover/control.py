@@ -411,14 +411,15 @@ class HoverGains:
 
         The robot's (motor-driven, passive pitch, behind its own sensors: ``Sensors.robot``, motion capture
         30 ms late) are the best of ``flapsim tune --controller cascaded`` with its default cases (tilt and
-        push, two seeds each, 1.5 s), as it printed them: attitude 3.39 Hz with damping 1.38, position
-        0.595 Hz with damping 1.62, position integral 0.135 Hz, altitude 1.08 Hz (README, "Hover").  Rounded to
-        two digits the same gains rocked the hover to 5.2 deg where these give 4.5 deg: the robot's closed
+        push, two seeds each, 1.5 s, searched from the idealised variants' gains), to the search's own six
+        decimals: attitude 3.39 Hz with damping 1.38, position 0.595 Hz with damping 1.62, position integral
+        0.135 Hz, altitude 1.08 Hz (README, "Hover").  Rounded to
+        two digits the same gains gave the hover a max tilt of 5.2 deg where these give 4.5 deg: the robot's closed
         loop is that sensitive.  Its former gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7, integral
         0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier (at the 0.1 ms step, in the
         setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg."""
-        base = {"robot": {"attitude_hz": 3.39351, "attitude_damping": 1.38016, "position_hz": 0.594947,
-                          "position_damping": 1.61651, "position_integral_hz": 0.134557, "altitude_hz": 1.08176}
+        base = {"robot": {"attitude_hz": 3.393514, "attitude_damping": 1.380157, "position_hz": 0.594947,
+                          "position_damping": 1.616514, "position_integral_hz": 0.134557, "altitude_hz": 1.081762}
                 }.get(variant, {})
         return cls(**{**base, **overrides})
 
@@ -459,8 +460,9 @@ class CascadedHover:
         du = self._alloc @ wanted
         c = self.trim.command
         lo, hi = type(c).LIMITS["split_cycle"]
-        split = min(max(c.split_cycle + du[3], lo), hi) - c.split_cycle
-        if split != du[3]:
+        raw = c.split_cycle + du[3]
+        if raw < lo or raw > hi:  # (not a comparison of the clipped delta: that differs from du[3] at round-off)
+            split = min(max(raw, lo), hi) - c.split_cycle
             D = self.trim.derivatives
             du[:3] = np.linalg.solve(D[:3, :3], wanted[:3] - D[:3, 3] * split)
             du[3] = split

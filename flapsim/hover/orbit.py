@@ -20,7 +20,7 @@ tracker):
 
 * the robot's timestep is 1/(34 x 294) s (robot.xml), so the stepped simulation is periodic over one
   wingbeat: held at its trim pose the robot's per-wingbeat lift repeats to 1e-8 after 40 wingbeats (at
-  1e-4 s, 294.12 steps a wingbeat, its simulation's period was 17 wingbeats, and the lift wandered by 0.36 %);
+  1e-4 s, 294.12 steps a wingbeat, its simulation's period was 17 wingbeats, and the lift wandered by 0.35 %);
 * over one wingbeat from mid-stroke, Newton on the body's state, the wing joints' and the four inputs (20
   unknowns; position and heading are neutral) with the wake carried as it is converges quadratically, to
   7e-13 in three steps (from a reversal it does not: a stroke angle moved by +-1e-6 rad moves the state a

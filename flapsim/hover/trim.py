@@ -217,8 +217,8 @@ def _newton(vehicle: Hummingbird, cmd: WingbeatCommand, pitch: float, *, beats: 
 
 #: Relative force tolerance of the trim, per command type: 0.5 % of the weight for the robot, 0.2 % for the
 #: servo vehicles.  The robot's timestep is a whole number of steps per wingbeat (models/mjcf/hummingbird/
-#: robot.xml), so its held-body wingbeats repeat (per-wingbeat lift to 1e-5 after ten wingbeats; at 1e-4 s,
-#: 294.12 steps a wingbeat, the lift wandered by 0.33 %); but the trim's evaluations fly two wingbeats free
+#: robot.xml), so its held-body wingbeats repeat (the per-wingbeat lift's standard deviation over wingbeats 11-68
+#: 1.1e-5 of the lift; at 1e-4 s, 294.12 steps a wingbeat, it wandered by 0.35 %); but the trim's evaluations fly two wingbeats free
 #: after the release, on the pitch stops met at MuJoCo's steps, and with 0.1 % its Newton steps stalled
 #: with F_x at 1.5 % of the weight on the nominal robot.
 TRIM_TOLERANCE = {"VoltageCommand": 5e-3, "WingbeatCommand": 2e-3}
