@@ -352,6 +352,11 @@ def _rotvec_to_matrix(v):
     return np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
 
 
+def _heading(R: np.ndarray) -> float:
+    """Yaw of the rotation R (z-y-x Euler angles: the heading of its x axis seen from above), rad."""
+    return math.atan2(R[1, 0], R[0, 0])
+
+
 def _rpy_matrix(roll, pitch, yaw):
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
@@ -377,6 +382,9 @@ class HoverGains:
     attitude_hz, attitude_damping : float
         Roll and pitch loop.
     yaw_hz, yaw_damping : float
+    yaw_error_limit_rad : float
+        The heading error the yaw loop acts on is clipped to +- this, rad (as the LQR's: a vehicle whose yaw
+        moment the split cycle cannot null turns, and its tilt commands still point where it flies).
     max_tilt_deg : float
         Largest commanded tilt, deg.
     max_vertical_accel : float
@@ -400,6 +408,7 @@ class HoverGains:
     attitude_damping: float = 1.5
     yaw_hz: float = 2.0
     yaw_damping: float = 1.0
+    yaw_error_limit_rad: float = 0.3
     max_tilt_deg: float = 25.0
     max_vertical_accel: float = 4.0
     integral_band_m: float = 0.04
@@ -440,9 +449,6 @@ class CascadedHover:
         self.rate_hz = self.gains.rate_hz
         self.inertia = np.asarray(inertia, dtype=float)
         self.mass = float(mass)
-
-    #: The heading error the yaw loop acts on is clipped to this, rad.
-    YAW_ERROR_CLIP = 0.3
 
     def reset(self, trim: Trim, setpoint: Setpoint) -> None:
         self.trim = trim
@@ -506,7 +512,7 @@ class CascadedHover:
         # measured heading; the heading's own error, clipped, goes to the yaw loop alone (as the LQR's: a robot
         # whose yaw moment the split cycle cannot null turns, and its tilt commands still point where it flies)
         R = r.rotation
-        heading = math.atan2(R[1, 0], R[0, 0])
+        heading = _heading(R)
         cy, sy = math.cos(heading), math.sin(heading)
         ax_b, ay_b = cy * a[0] + sy * a[1], -sy * a[0] + cy * a[1]
         pitch_des = self.trim.body_pitch + math.atan2(ax_b, G + a[2])
@@ -515,7 +521,7 @@ class CascadedHover:
         E = 0.5 * (R_des.T @ R - R.T @ R_des)
         e_R = np.array([E[2, 1], E[0, 2], E[1, 0]])  # attitude error, body frame
         yaw_err = math.remainder(heading - sp.yaw, 2 * math.pi)
-        e_R[2] += min(max(yaw_err, -self.YAW_ERROR_CLIP), self.YAW_ERROR_CLIP)
+        e_R[2] += min(max(yaw_err, -g.yaw_error_limit_rad), g.yaw_error_limit_rad)
         wa, wy = 2 * math.pi * g.attitude_hz, 2 * math.pi * g.yaw_hz
         kp = np.array([wa * wa, wa * wa, wy * wy])
         kd = np.array([2 * g.attitude_damping * wa] * 2 + [2 * g.yaw_damping * wy])

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from . import batch
+from .control import _heading
 from .trim import Trim
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
@@ -225,11 +226,6 @@ def _attitude(R_trim: np.ndarray, R: np.ndarray) -> np.ndarray:
     v = np.zeros(3)
     mujoco.mju_quat2Vel(v, q, 1.0)
     return v
-
-
-def _heading(R: np.ndarray) -> float:
-    """Yaw of the rotation R (z-y-x Euler angles: the heading of its x axis seen from above), rad."""
-    return math.atan2(R[1, 0], R[0, 0])
 
 
 def _state(vehicle: Hummingbird, R_trim: np.ndarray) -> np.ndarray:
