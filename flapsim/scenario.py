@@ -41,9 +41,9 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     integral_yaw_rad_s = 0.1      # integral of the yaw error, rad s
     input_fraction = 0.05         # of each wingbeat input's range
     error_limit_m = 0.05          # position error clipped to this per axis
-    yaw_error_limit_rad = 0.3     # yaw error clipped to this (a vehicle that cannot hold yaw turns, holding place)
+    yaw_error_limit_rad = 1.0     # yaw error clipped to this (a vehicle that cannot hold yaw turns, holding place)
     integral_limit_m_s = 0.06     # the error's integral held within this (anti-windup), m s
-    integral_yaw_limit_rad_s = 0.3  # the yaw error's integral held within this, rad s
+    integral_yaw_limit_rad_s = 1.0  # the yaw error's integral held within this, rad s
     reference_hz = 0.6            # setpoint changes through a reference model (0: none)
     delay_steps = 1               # control periods of lag modelled in the design
 

@@ -162,7 +162,7 @@ def _reading(position, yaw, pitch, rate=(0.0, 0.0, 0.0)):
 def test_lqr_acts_in_the_frame_of_the_measured_heading(model):
     """Yaw symmetry: a vehicle turned by a about its setpoint, with a position error e, gets the same
     command as one at heading 0 whose setpoint yaw is -a and whose error is e turned by -a.  The heading
-    frame: two vehicles whose yaw errors are both beyond the clip, at headings 1.0 and 1.5 rad, with the same
+    frame: two vehicles whose yaw errors are both beyond the clip, at headings 0.2 and 0.7 rad past it, with the same
     error in their own heading's frame, get the same command (in the setpoint's frame their errors differ).
     The yaw error's integral grows while it stands."""
     from flapsim.hover.control import Setpoint
@@ -173,8 +173,9 @@ def test_lqr_acts_in_the_frame_of_the_measured_heading(model):
     ca, sa = math.cos(a), math.sin(a)
     Rz_a = np.array([[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]])
     cmds = []
-    Rz = [np.array([[math.cos(h), -math.sin(h), 0], [math.sin(h), math.cos(h), 0], [0, 0, 1]]) for h in (1.0, 1.5)]
-    for yaw, sp_yaw, err in ((a, 0.0, e), (0.0, -a, Rz_a.T @ e), (1.0, 0.0, Rz[0] @ e), (1.5, 0.0, Rz[1] @ e)):
+    h1, h2 = weights.yaw_error_limit_rad + 0.2, weights.yaw_error_limit_rad + 0.7
+    Rz = [np.array([[math.cos(h), -math.sin(h), 0], [math.sin(h), math.cos(h), 0], [0, 0, 1]]) for h in (h1, h2)]
+    for yaw, sp_yaw, err in ((a, 0.0, e), (0.0, -a, Rz_a.T @ e), (h1, 0.0, Rz[0] @ e), (h2, 0.0, Rz[1] @ e)):
         c = linear.LQRHover(model, weights)
         sp = Setpoint((0.0, 0.0, 0.3), sp_yaw)
         c.reset(model.trim, sp)

@@ -233,3 +233,26 @@ def dataclasses_replace(obj, **kw):
     import dataclasses
 
     return dataclasses.replace(obj, **kw)
+
+
+def test_a_randomised_robot_that_needs_yaw_trim_settles_with_its_heading_held(found):
+    """Randomised seed 7's yaw moment needs split cycle that a yaw error clipped at 0.3 rad, with its integral
+    held within 0.3 rad s, cannot command (the LQR's yaw gain is about 0.12 per rad): with those former limits
+    its settling flight from the held-body release turns away and keeps turning (measured: a turn a second),
+    and does not settle.  With the limits at 1 rad and 1 rad s the same flight holds its heading and settles."""
+    from flapsim.hover.linear import LQRHover, LQRWeights
+
+    cfg = found[0]
+    tr = sim.trim_for("robot", cfg, randomize=7)
+    lm = sim.linear_for("robot", cfg)
+    weights = LQRWeights()
+    assert weights.yaw_error_limit_rad == 1.0 and weights.integral_yaw_limit_rad_s == 1.0
+    v = Hummingbird("robot", config=cfg, randomize=7, engine="native")
+    orb = orbit.find(v, tr, LQRHover(lm, weights), seconds=3.0)
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, orb.parts["qpos"][3:7])
+    assert abs(math.atan2(R[3], R[0])) < 0.3  # rad: its heading held (the setpoint's is 0)
+    former = LQRWeights(yaw_error_limit_rad=0.3, integral_yaw_limit_rad_s=0.3)
+    with pytest.raises(ValueError, match="from its setpoint"):
+        orbit.find(Hummingbird("robot", config=cfg, randomize=7, engine="native"), tr, LQRHover(lm, former),
+                   seconds=3.0)

@@ -383,8 +383,9 @@ class HoverGains:
         Roll and pitch loop.
     yaw_hz, yaw_damping : float
     yaw_error_limit_rad : float
-        The heading error the yaw loop acts on is clipped to +- this, rad (as the LQR's: a vehicle whose yaw
-        moment the split cycle cannot null turns, and its tilt commands still point where it flies).
+        The heading error the yaw loop acts on is clipped to +- this, rad (a vehicle whose yaw moment the
+        split cycle cannot null turns, and its tilt commands still point where it flies; the LQR's clip,
+        ``LQRWeights.yaw_error_limit_rad``, is 1 rad).
     max_tilt_deg : float
         Largest commanded tilt, deg.
     max_vertical_accel : float

@@ -444,7 +444,10 @@ class LQRWeights:
     yaw_error_limit_rad : float
         The yaw error the controller acts on (and integrates) is clipped to +- this, rad: a vehicle whose
         yaw moment is beyond the split cycle's reach turns, but its position loop, which works in the frame
-        of its measured heading, still holds it in place.
+        of its measured heading, still holds it in place.  The clip must leave the yaw loop the split cycle
+        a vehicle needs: the robot's yaw gain is about 0.12 of split per rad, so at the former 0.3 rad (with
+        the integral held within 0.3 rad s) it commanded at most about 0.08 of the 0.15 range, and randomised
+        seed 7, which needs 0.12-0.13, turned at a turn a second (``tests/test_orbit.py``).
     input_fraction : float
         Acceptable input deviation as a fraction of each input's range (LIMITS).
     error_limit_m : float
@@ -453,7 +456,7 @@ class LQRWeights:
     integral_limit_m_s : float
         The integral of the position error is held within +- this per axis, m s (anti-windup).
     integral_yaw_limit_rad_s : float
-        The integral of the yaw error is held within +- this, rad s (anti-windup).
+        The integral of the yaw error is held within +- this, rad s (anti-windup; see ``yaw_error_limit_rad``).
     reference_hz : float
         Setpoint changes pass through a critically damped second-order reference model of this natural
         frequency (as in the cascaded controller); the controller regulates the deviation from its position
@@ -474,9 +477,9 @@ class LQRWeights:
     integral_yaw_rad_s: float = 0.1
     input_fraction: float = 0.05
     error_limit_m: float = 0.05
-    yaw_error_limit_rad: float = 0.3
+    yaw_error_limit_rad: float = 1.0
     integral_limit_m_s: float = 0.06
-    integral_yaw_limit_rad_s: float = 0.3
+    integral_yaw_limit_rad_s: float = 1.0
     reference_hz: float = 0.6
     delay_steps: int = 1
 
