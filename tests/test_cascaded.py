@@ -1,4 +1,5 @@
-"""The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation)."""
+"""The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation); last, the
+derivatives sim.make_controller gives it (the nominal robot's trim)."""
 
 import math
 
@@ -73,3 +74,35 @@ def test_the_tilt_points_where_the_vehicle_must_go_whatever_its_heading():
     c2 = _controller()
     c2.update(_reading(0.3, (-0.02, 0.0, 0.3)), Setpoint())
     assert m90 == pytest.approx(c2.last["moment_Nm"][2], rel=1e-2)  # (the tilts differ: a little in E_z)
+
+
+def test_given_derivatives_the_allocation_inverts_them_not_the_trims():
+    """A randomised robot's controller allocates on the nominal derivatives (sim.make_controller): with
+    ``derivatives`` given, the allocation is their inverse, saturated or not, whatever the trim's; bad ones are
+    refused before any flight."""
+    D_own = D.copy()
+    D_own[3, 0] = 5e-3  # the drawn robot's own: amplitude coupled into yaw
+    trim = Trim(VoltageCommand(amplitude=8.66), 0.0, np.zeros(6), D_own, 0.1221, 2, 0)
+    c = CascadedHover(mass=0.01245, derivatives=D)
+    c.reset(trim, Setpoint())
+    small = np.array([1e-3, 1e-6, -1e-6, 1e-5])
+    np.testing.assert_allclose(D @ c._allocate(small), small, rtol=1e-12, atol=1e-15)
+    assert not np.allclose(D_own @ c._allocate(small), small, rtol=1e-3)
+    big = np.array([1e-3, 1e-6, -1e-6, 5e-3])
+    du = c._allocate(big)
+    assert du[3] == pytest.approx(0.15)
+    np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
+    for bad in (np.zeros((3, 4)), np.full((4, 4), np.nan)):
+        with pytest.raises(ValueError, match="derivatives"):
+            CascadedHover(derivatives=bad)
+
+
+def test_a_randomised_robots_cascaded_controller_allocates_on_the_nominal_robots_derivatives():
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded")
+    c = sim.make_controller(sc, 0.0125)
+    np.testing.assert_array_equal(c.derivatives, sim.trim_for("robot", sc.aero_config()).derivatives)

@@ -420,16 +420,18 @@ class HoverGains:
         """The default gains of a vehicle variant, with ``overrides``.
 
         The robot's (motor-driven, passive pitch, behind its own sensors: ``Sensors.robot``, motion capture
-        30 ms late) are the best of ``flapsim tune --controller cascaded`` with its default cases (tilt and
-        push, two seeds each, 1.5 s, searched from the idealised variants' gains), to the search's own six
-        decimals: attitude 3.39 Hz with damping 1.38, position 0.595 Hz with damping 1.62, position integral
-        0.135 Hz, altitude 1.08 Hz (README, "Hover").  Rounded to
-        two digits the same gains gave the hover a max tilt of 5.2 deg where these give 4.5 deg: the robot's closed
-        loop is that sensitive.  Its former gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7, integral
-        0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier (at the 0.1 ms step, in the
-        setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg."""
-        base = {"robot": {"attitude_hz": 3.393514, "attitude_damping": 1.380157, "position_hz": 0.594947,
-                          "position_damping": 1.616514, "position_integral_hz": 0.134557, "altitude_hz": 1.081762}
+        30 ms late) are the best of ``flapsim tune --controller cascaded --cases tilt:0,tilt:2,tilt:4,tilt:6,
+        tilt:8,push:1,push:3,push:5,push:7,push:9`` (ten randomised robots, 1.5 s each, searched from the
+        former robot gains, with the allocation on the nominal robot's derivatives), to the search's own six
+        decimals: attitude 3.73 Hz with damping 1.55, position 0.581 Hz with damping 1.63, position integral
+        0.134 Hz, altitude 1.01 Hz (README, "Hover").  The former ones (attitude 3.39 Hz with damping 1.38,
+        position 0.595 Hz with damping 1.62, integral 0.135 Hz, altitude 1.08 Hz), the best of the default
+        four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these give 2.9 deg, and
+        passed on no randomised robot.  Earlier gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7,
+        integral 0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier still (at the 0.1 ms
+        step, in the setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg."""
+        base = {"robot": {"attitude_hz": 3.725707, "attitude_damping": 1.54896, "position_hz": 0.580714,
+                          "position_damping": 1.631541, "position_integral_hz": 0.134327, "altitude_hz": 1.005086}
                 }.get(variant, {})
         return cls(**{**base, **overrides})
 
@@ -445,15 +447,30 @@ class HoverGains:
 class CascadedHover:
     """Position -> attitude -> wingbeat-input hover controller (see the module docstring)."""
 
-    def __init__(self, gains: HoverGains | None = None, *, inertia=(4.6e-6, 4.3e-6, 3.0e-6), mass: float = 0.01245):
+    def __init__(self, gains: HoverGains | None = None, *, inertia=(4.6e-6, 4.3e-6, 3.0e-6), mass: float = 0.01245,
+                 derivatives=None):
+        """``inertia`` (kg m^2, about the body axes) and ``mass`` (kg) turn the loops' accelerations into moments
+        and force.  ``derivatives``: the (4, 4) control derivatives the allocation inverts, d(F_z, M_x, M_y,
+        M_z)/d(inputs) as :attr:`Trim.derivatives`; None (default): those of the trim given to :meth:`reset`.
+        ``sim.run`` gives the nominal robot's for a randomised one (the allocation designed on the nominal
+        vehicle, as the LQR is; the drawn robot's own trim stays the feed-forward): on some seeds its own
+        held-body derivatives give the amplitude, over its range, twice the split cycle's yaw moment (seeds 0
+        and 2; under a thousandth of it on the nominal robot), and allocated through them the robot rocked by
+        13-35 deg."""
         self.gains = gains or HoverGains()
         self.rate_hz = self.gains.rate_hz
         self.inertia = np.asarray(inertia, dtype=float)
         self.mass = float(mass)
+        self.derivatives = None if derivatives is None else np.array(derivatives, dtype=float)
+        if self.derivatives is not None and (self.derivatives.shape != (4, 4)
+                                             or not np.all(np.isfinite(self.derivatives))):
+            raise ValueError(f"CascadedHover derivatives must be a finite (4, 4) matrix, got shape "
+                             f"{self.derivatives.shape}")
 
     def reset(self, trim: Trim, setpoint: Setpoint) -> None:
         self.trim = trim
-        self._alloc = np.linalg.inv(trim.derivatives)  # (F_z, M_x, M_y, M_z) -> inputs
+        self._D = trim.derivatives if self.derivatives is None else self.derivatives
+        self._alloc = np.linalg.inv(self._D)  # (F_z, M_x, M_y, M_z) -> inputs
         self._int = np.zeros(3)
         self._ref = None  # reference model state: position, velocity (m, m/s)
         self.last = {}
@@ -470,7 +487,7 @@ class CascadedHover:
         raw = c.split_cycle + du[3]
         if raw < lo or raw > hi:  # (not a comparison of the clipped delta: that differs from du[3] at round-off)
             split = min(max(raw, lo), hi) - c.split_cycle
-            D = self.trim.derivatives
+            D = self._D
             du[:3] = np.linalg.solve(D[:3, :3], wanted[:3] - D[:3, 3] * split)
             du[3] = split
         return du
