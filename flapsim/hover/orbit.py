@@ -30,7 +30,13 @@ tracker):
 * taking the wake each time from the end of the flight (over 1 or 8 wingbeats) and solving again, the loads'
   change from one wingbeat to the next fell to 1.3e-4 N and then grew, the inputs drifting; Newton on the
   wake's own fixed point (the wingbeat replayed from the same body state until its loads repeat, to 3e-10 N)
-  did not converge in four steps (residual 0.08, 0.14, 0.035, 0.013, 0.031).
+  did not converge in four steps (residual 0.08, 0.14, 0.035, 0.013, 0.031);
+* nor does the noise-free closed loop this module flies settle onto a periodic motion if flown longer:
+  over 20 s the body's velocity at the same wingbeat phase still changes by about 1e-2 m/s from one wingbeat
+  to the next, and over 8 s it holds a longitudinal oscillation of about 18 wingbeats (0.53 s; body pitch
+  -1.2 to +0.5 deg at the reversals, bias +-0.04 V, far inside the limits).  LQR weights changed one at a
+  time (design delay 2, angle 0.05 or 0.2 rad, rate 1 or 4 rad/s, input fraction 0.1 or 0.2) changed its
+  size (pitch s.d. at the reversals 0.20-0.94 deg against 0.53) but none removed it (scratch scripts).
 
 The robot variant only (its voltage drive has no memory beyond the command; the servo variants' wingbeat
 pattern latches and blends its commands).
