@@ -10,8 +10,8 @@ on top of the trim command rather than the whole command:
 The run prints the mean return and episode length of the deterministic policy before and after training, with
 the trim command alone and with random residuals as references, on five episodes the training never sees (an
 episode of 2 s holds up to 137 actions: it ends once its clock reaches the limit).  With
-the defaults (20480 steps, about 8 minutes of wall time on one CPU core) the trained policy earns more than the
-trim command alone and stays up about as long (mean return 28.9 against 15.8, 86 against 85 actions of 137, seed
+the defaults (20480 steps, about 7 minutes of wall time on one CPU core) the trained policy earns more than the
+trim command alone and stays up about as long (mean return 26.5 against 22.0, 91 against 90 actions of 137, seed
 0); it does not yet hover: that takes far more samples, where flapsim's LQR (flapsim hover) needs none.
 
     python examples/learn_hover_sb3.py [--timesteps N] [--seconds S] [--episodes E] [--seed K]

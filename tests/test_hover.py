@@ -247,11 +247,12 @@ def test_open_loop_hover_diverges_in_pitch(flown):
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR the robot does not swing with its "
-                   "linear model's unstable longitudinal mode (period 0.82 s): at seeds 0, 1 and 2 it tips over in "
-                   "pitch without a swing (log-linear doubling 0.311, 0.314 and 0.313 s, the mode's 0.339 s): the "
-                   "frozen command is not on an exact periodic orbit; open in issue 12's shooting trim "
-                   "(tests/test_orbit.py has the same from the orbit start)")
+@pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR behind the robot's noisy, late "
+                   "sensors the robot does not swing with its linear model's unstable longitudinal mode (period "
+                   "0.82 s): at seeds 0, 1 and 2 it tips over in pitch without a swing (log-linear doubling 0.298, "
+                   "0.255 and 0.273 s, the held model's 0.339 s, the orbit's 0.238 s): that state and command are "
+                   "off the periodic orbit; frozen on the orbit itself it swings with the mode "
+                   "(tests/test_orbit.py)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(

@@ -50,7 +50,9 @@ def _tilt_change_deg(q0, q1):
 
 def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_release(found):
     """With the command frozen, four wingbeats after the start: from the held-body release at the trim the body
-    tips by tens of degrees (it had no recoil while held; measured 21.7 deg); from the orbit by about a degree."""
+    tips by tens of degrees (it had no recoil while held; measured 21.7 deg, its velocity changing by 118 mm/s);
+    from the orbit by 2.1e-4 deg and 8.4e-3 mm/s (from the former 3 s settling flight's state 0.20 deg and
+    15.9 mm/s)."""
     cfg, tr, orb = found
     v = Hummingbird("robot", config=cfg)
     orbit.start(v, orb, position=(0.0, 0.0, 0.3))
@@ -63,12 +65,38 @@ def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_releas
     held = _fly(v, 4)[-1]
     tilt_on, tilt_held = _tilt_change_deg(b0[3:7], on[3:7]), _tilt_change_deg(h0[3:7], held[3:7])
     dv_on, dv_held = np.linalg.norm(on[7:10] - b0[7:10]), np.linalg.norm(held[7:10] - h0[7:10])
-    print(f"four wingbeats: orbit {tilt_on:.2f} deg, {1000 * dv_on:.1f} mm/s; held release {tilt_held:.2f} deg, "
+    print(f"four wingbeats: orbit {tilt_on:.2e} deg, {1000 * dv_on:.2e} mm/s; held release {tilt_held:.2f} deg, "
           f"{1000 * dv_held:.1f} mm/s")
     assert tilt_held > 10.0 and tilt_on < 3.0 and tilt_on < 0.1 * tilt_held, (tilt_on, tilt_held)
     assert dv_on < 0.03 and dv_on < 0.3 * dv_held, (dv_on, dv_held)
     # the free robot hovers near upright, not at the held-body trim's pitch
     assert abs(orb.body_pitch) < math.radians(2.0) < abs(tr.body_pitch)
+
+
+def test_the_orbit_repeats_itself_a_wingbeat_on_with_its_command_frozen(found):
+    """The orbit is periodic to the settling flight's convergence: flown one wingbeat (294 steps, the robot's
+    timestep divides the wingbeat) with its command frozen, the body's velocity, body rates and wing joint
+    velocities come back to where they started (measured: 1.6e-7 m/s, 5.2e-5 rad/s and 3.5e-5 rad/s).  The
+    former settling flight (3 s under the default LQR weights, sim.ORBIT_SETTLE_S and sim.ORBIT_LQR say why)
+    ends in a state that moves by 4.4e-3 m/s, 4.1e-2 and 3.9e-2 rad/s in the same wingbeat."""
+    from flapsim.hover.linear import LQRHover, LQRWeights
+
+    cfg, tr, orb = found
+
+    def change(o):
+        v = Hummingbird("robot", config=cfg)
+        orbit.start(v, o, position=(0.0, 0.0, 0.3))
+        q0 = v.data.qvel.copy()
+        v.fly(BEAT)
+        dq = v.data.qvel - q0
+        return np.abs(dq[:3]).max(), np.abs(dq[3:6]).max(), np.abs(dq[6:]).max()
+
+    lin, rates, wings = change(orb)
+    assert lin < 1e-5 and rates < 1e-3 and wings < 1e-3, (lin, rates, wings)
+    former = orbit.find(Hummingbird("robot", config=cfg, engine="native"), tr,
+                        LQRHover(sim.linear_for("robot", cfg), LQRWeights()), seconds=3.0)
+    f_lin, f_rates, f_wings = change(former)
+    assert f_lin > 100 * lin and f_rates > 10 * rates and f_wings > 10 * wings, (f_lin, f_rates, f_wings)
 
 
 def test_the_python_engine_starts_on_the_same_orbit_bit_for_bit(found):
@@ -139,16 +167,14 @@ def test_a_robot_run_starts_on_the_orbit_and_says_so():
 
 def test_the_linear_model_from_the_orbit_agrees_with_the_held_one_on_the_unstable_mode(found):
     """Two identifications of the robot's hover: 32 one-wingbeat flights from held-body releases at the trim
-    (what the LQR uses), and 32 from the orbit.  Both find the unstable longitudinal oscillation, its period
-    within 10 % of each other and its doubling within a factor of 2 (measured: held 0.823 s and 0.339 s,
-    orbit 0.787 s and 0.223 s; at the former 1e-4 s step the doubling read 0.229 s held and 0.289 s from the
-    orbit, before the filament merge and the sample schedule 0.228 and 0.218 s: the orbit's identification
-    moves with the state it starts from, which moved with the step).  The held model predicts the free flight better (the frozen test below); a
-    one-wingbeat flight from the orbit sees only the start of the motors' response to a changed voltage.  The
-    orbit's model is about the orbit's command and pitch."""
+    (what the LQR uses), and 32 three-wingbeat flights from the orbit.  Both find the unstable longitudinal
+    oscillation, its period within 10 % of each other and its doubling within a factor of 2 (measured: held
+    0.823 s and 0.339 s, orbit 0.843 s and 0.238 s; over one wingbeat from the orbit 0.945 s and 0.268 s: one
+    wingbeat sees only the start of the motors' response to a changed voltage).  The orbit's model is about the
+    orbit's command and pitch."""
     cfg, _, orb = found
     lon = ("x", "z", "vx", "vz", "pitch", "q")
-    held, on = sim.linear_for("robot", cfg), sim.linear_for("robot", cfg, about="orbit")
+    held, on = sim.linear_for("robot", cfg), sim.linear_for("robot", cfg, beats=3, about="orbit")
     assert held.about == "held" and on.about == "orbit"
     assert on.trim.command == orb.command and on.trim.body_pitch == orb.body_pitch
     h, o = (next(m for m in lm.modes(lon) if m.kind == "unstable oscillatory") for lm in (held, on))
@@ -160,37 +186,34 @@ def test_the_linear_model_from_the_orbit_agrees_with_the_held_one_on_the_unstabl
 
 
 @pytest.fixture(scope="module")
-def frozen_growth():
-    """The open_loop scenario with the orbit's command frozen from the start (open_loop_after_s = 0)."""
+def frozen_growth(found):
+    """The open_loop scenario with the orbit's command frozen from the start (open_loop_after_s = 0), and the
+    unstable longitudinal modes of the linear models identified from the orbit (over three wingbeats) and from
+    held-body releases."""
     import dataclasses
 
     sc = dataclasses.replace(scenario_mod.load("open_loop"), open_loop_after_s=0.0)
     g = sim.run(sc).summary["open_loop_growth"]
-    lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(("x", "z", "vx", "vz", "pitch", "q"))
-               if m.kind == "unstable oscillatory")
-    return g, lin
+    lon = ("x", "z", "vx", "vz", "pitch", "q")
+    on, held = (next(m for m in lm.modes(lon) if m.kind == "unstable oscillatory")
+                for lm in (sim.linear_for(sc.variant, sc.aero_config(), beats=3, about="orbit"),
+                           sim.linear_for(sc.variant, sc.aero_config())))
+    return g, on, held
 
 
-def test_frozen_on_the_orbit_the_robot_leaves_in_pitch_at_the_linear_models_rate(frozen_growth):
-    """With the orbit's command frozen from the start the robot leaves its hover in pitch, the axis of its
-    linear model's unstable longitudinal mode (not in roll or yaw), at its rate: a log-linear doubling within
-    20 % of the mode's (measured 0.391 s over 0.01-1.25 s, against the held model's 0.339 s)."""
-    g, lin = frozen_growth
-    assert g["mode"] == "pitch", g
-    assert g["doubling_s"] == pytest.approx(lin.time_s, rel=0.20), (g, lin)
-
-
-@pytest.mark.xfail(strict=True, reason="from the orbit's state, which is not an exact periodic orbit (issue 12's "
-                   "shooting trim, flapsim/hover/orbit.py), the robot with its command frozen tips over in pitch "
-                   "(log-linear doubling 0.391 s, the mode's 0.339 s) before a swing at the mode's 0.823 s period "
-                   "shows; at the former 1e-4 s step it swung with period 0.794 s and doubling 0.196 s, against the "
-                   "mode's 0.798 s and 0.229 s")
 def test_frozen_on_the_orbit_the_robot_swings_at_the_linear_models_rate(frozen_growth):
-    """The swing's period within 5 % of the mode's and its doubling within 20 %, from the pitch extrema."""
-    g, lin = frozen_growth
+    """Started on the orbit with its command frozen, the robot follows the linear model identified there: it
+    leaves its hover in pitch (not in roll or yaw), as a growing swing whose period (from the pitch extrema) is
+    within 5 % of the unstable longitudinal mode's and whose doubling is within 10 % (measured 0.843 s and
+    0.236 s, the orbit's three-wingbeat model 0.843 s and 0.238 s); the period is within 5 % of the held
+    model's too (0.823 s), whose doubling, 0.339 s, is slower.  From the former 3 s settling flight's state the
+    robot tipped over in pitch before any swing showed (log-linear doubling 0.391 s)."""
+    g, on, held = frozen_growth
+    assert g["mode"] == "pitch", g
     assert g["method"] == "extrema", g
-    assert g["period_s"] == pytest.approx(lin.period_s, rel=0.05), (g, lin)
-    assert g["doubling_s"] == pytest.approx(lin.time_s, rel=0.20), (g, lin)
+    assert g["period_s"] == pytest.approx(on.period_s, rel=0.05), (g, on)
+    assert g["doubling_s"] == pytest.approx(on.time_s, rel=0.10), (g, on)
+    assert g["period_s"] == pytest.approx(held.period_s, rel=0.05), (g, held)
 
 
 def test_find_refuses_a_flight_that_did_not_hover_and_a_corrupt_cache_file_is_ignored(found, tmp_path, monkeypatch):

@@ -379,8 +379,8 @@ def hover_env(seed=0, *, variant: str = "robot", options: TaskOptions | None = N
     """A ready dm_env environment of :class:`HoverTask` with random seed ``seed``.
 
     The hover trim is solved on first use (full simulations, 1.4 s on this machine's 2 cores) and kept in the trim
-    cache (flapsim.hover.trim_cache); the robot's first reset finds its orbit (the linear model and a 3 s settling
-    flight, 2.0 s), kept there too.
+    cache (flapsim.hover.trim_cache); the robot's first reset finds its orbit (the linear model and a 10 s settling
+    flight: the flight alone took 8.1 s), kept there too.
     ``time_limit`` is the episode length, s.
     """
     from .sim import trim_for

@@ -4,19 +4,32 @@ The trim (:mod:`flapsim.hover.trim`) flaps the wings with the body held, then re
 robot is far from the motion it hovers on: its body had no recoil while held, so within four wingbeats of
 the release it tips by 21.7 deg with the trim's command (``python -m pytest tests/test_orbit.py -k drifts -s``).  Its
 free hover attitude also differs from the held-body trim's (body pitch -6.3 deg held; the free robot hovers within
-a degree of upright: +0.51 deg).
+a degree of upright: +0.37 deg).
 
-:func:`find` flies the free robot in closed loop, with noise-free sensors and the LQR, at its setpoint for
-``seconds`` (default 3 s: the start's transient is gone, the wake holds only strokes flown free), and keeps the
-whole simulation state at the next stroke reversal: body, drive, wing pitch and wake (the native engine's
-plugin state), with the command in force.  :func:`start` puts a vehicle on it, moved to a position and turned
-to an attitude.  From there the robot flies on as the free robot does: with the command frozen, it tips by 0.20
-deg and its velocity changes by 15.9 mm/s in four wingbeats, where after the held-body release it tips by 21.7
-deg and its velocity changes by 118 mm/s.
+:func:`find` flies the free robot in closed loop, with noise-free sensors and an LQR, at its setpoint for
+``seconds`` and keeps the whole simulation state at the next stroke reversal: body, drive, wing pitch and wake
+(the native engine's plugin state), with the command in force.  :func:`start` puts a vehicle on it, moved to a
+position and turned to an attitude.  ``sim.orbit_for`` flies it for 10 s with the velocity's acceptable deviation
+0.015 m/s against the LQR's default 0.1 (``sim.ORBIT_SETTLE_S``, ``sim.ORBIT_LQR``), and the state it ends in is periodic
+to the settling flight's convergence: flown on with its command frozen, a wingbeat later the body's velocity is
+within 1.6e-7 m/s of the start, its rates within 5.2e-5 rad/s and the wings' joint velocities within 3.5e-5
+rad/s; in four wingbeats it tips by 2.1e-4 deg, where after the held-body release it tips by 21.7 deg and its
+velocity changes by 118 mm/s.  It then leaves its hover as the linear model's unstable longitudinal mode says:
+a growing swing in pitch (``tests/test_orbit.py``; README, "Hover").
 
-It is a state on the closed-loop motion, not an exact periodic orbit.  What a shooting trim meets (scratch
-scripts, Newton's method with central finite-difference Jacobians; the figures are in the project's issue
-tracker):
+This is a periodic orbit found by flying the closed loop until it converges, not by a shooting trim.  Until
+this round the settling flight was 3 s under the default weights, and its state moved by 4.4e-3 m/s, 4.1e-2
+and 3.9e-2 rad/s in a wingbeat (0.20 deg and 15.9 mm/s in four): with the default weights the noise-free
+closed loop does not converge at all.  Over 20 s its body's velocity at the same wingbeat phase still changes
+by about 1e-2 m/s from one wingbeat to the next, and over 8 s it holds a longitudinal oscillation of about 18
+wingbeats (0.53 s; body pitch -1.2 to +0.5 deg at the reversals, bias +-0.04 V, far inside the limits).  Single
+changes of the other weights (design delay 2, angle 0.05 or 0.2 rad, rate 1 or 4 rad/s, input fraction 0.1 or
+0.2, update rate 34 or 136 Hz) changed its size (pitch s.d. at the reversals 0.10-1.13 deg against 0.53); a
+velocity weight of 0.03 m/s left 0.07 deg over 12 s, and 0.015 m/s 0.02 deg, with the body's velocity changing
+by 1.5e-5 m/s a wingbeat at the same phase after 10 s (scratch scripts).
+
+What shooting trims met before (scratch scripts, Newton's method with central finite-difference Jacobians;
+the figures are in the project's issue tracker):
 
 * the robot's timestep is 1/(34 x 294) s (robot.xml), so the stepped simulation is periodic over one
   wingbeat: held at its trim pose the robot's per-wingbeat lift repeats to 1e-8 after 40 wingbeats (at
@@ -30,13 +43,7 @@ tracker):
 * taking the wake each time from the end of the flight (over 1 or 8 wingbeats) and solving again, the loads'
   change from one wingbeat to the next fell to 1.3e-4 N and then grew, the inputs drifting; Newton on the
   wake's own fixed point (the wingbeat replayed from the same body state until its loads repeat, to 3e-10 N)
-  did not converge in four steps (residual 0.08, 0.14, 0.035, 0.013, 0.031);
-* nor does the noise-free closed loop this module flies settle onto a periodic motion if flown longer:
-  over 20 s the body's velocity at the same wingbeat phase still changes by about 1e-2 m/s from one wingbeat
-  to the next, and over 8 s it holds a longitudinal oscillation of about 18 wingbeats (0.53 s; body pitch
-  -1.2 to +0.5 deg at the reversals, bias +-0.04 V, far inside the limits).  LQR weights changed one at a
-  time (design delay 2, angle 0.05 or 0.2 rad, rate 1 or 4 rad/s, input fraction 0.1 or 0.2) changed its
-  size (pitch s.d. at the reversals 0.20-0.94 deg against 0.53) but none removed it (scratch scripts).
+  did not converge in four steps (residual 0.08, 0.14, 0.035, 0.013, 0.031).
 
 The robot variant only (its voltage drive has no memory beyond the command; the servo variants' wingbeat
 pattern latches and blends its commands).
@@ -103,7 +110,7 @@ class Orbit:
         return float(self.plugin[S["t_prev"]])
 
 
-def find(vehicle, trim, controller, *, seconds: float = 3.0, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
+def find(vehicle, trim, controller, *, seconds: float = 10.0, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
     """Fly ``vehicle`` (the robot, native engine) free at ``position`` under ``controller`` with noise-free
     sensors for ``seconds`` from the held-body release at ``trim``, and keep its state at the next reversal."""
     from .control import Sensors, Setpoint
