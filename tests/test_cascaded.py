@@ -81,7 +81,8 @@ def test_given_derivatives_the_allocation_inverts_them_not_the_trims():
     ``derivatives`` given, the allocation is their inverse, saturated or not, whatever the trim's; bad ones are
     refused before any flight."""
     D_own = D.copy()
-    D_own[3, 0] = 5e-3  # the drawn robot's own: amplitude coupled into yaw
+    D_own[3, 0] = 5e-3  # the drawn robot's own: amplitude coupled into yaw,
+    D_own[1, 0] = 2e-3  # and into roll (a row the saturated re-solve uses)
     trim = Trim(VoltageCommand(amplitude=8.66), 0.0, np.zeros(6), D_own, 0.1221, 2, 0)
     c = CascadedHover(mass=0.01245, derivatives=D)
     c.reset(trim, Setpoint())
@@ -92,7 +93,7 @@ def test_given_derivatives_the_allocation_inverts_them_not_the_trims():
     du = c._allocate(big)
     assert du[3] == pytest.approx(0.15)
     np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
-    for bad in (np.zeros((3, 4)), np.full((4, 4), np.nan)):
+    for bad in (np.zeros((3, 4)), np.full((4, 4), np.nan), np.zeros((4, 4))):  # shape, NaN, singular
         with pytest.raises(ValueError, match="derivatives"):
             CascadedHover(derivatives=bad)
 

@@ -385,8 +385,8 @@ def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
 
 def test_the_cascaded_controller_holds_the_robot_behind_its_own_sensors():
     """Behind the robot's sensors (motion capture 30 ms late) the cascaded controller's robot gains hold the
-    hover (measured over 6 s: RMS 1.21 cm, max tilt 4.5 deg, rocking 4.2 deg; its former gains rocked it by 8
-    deg at RMS 1.4 cm, and earlier a position damping of 1.5 rocked it by 24-32 deg)."""
+    hover (measured over 6 s: RMS 0.83 cm, max tilt 2.9 deg, rocking 2.7 deg; the gains before them 1.21 cm,
+    4.5 deg; earlier gains rocked it by 8 deg at RMS 1.4 cm, and a position damping of 1.5 by 24-32 deg)."""
     sc = dataclasses.replace(scenario_mod.load("hover"), controller_kind="cascaded", seconds=3.0)
     s = sim.run(sc).summary
     assert s["controller"] == "CascadedHover" and s["sensors"] == "robot"

@@ -67,8 +67,8 @@ def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_releas
     dv_on, dv_held = np.linalg.norm(on[7:10] - b0[7:10]), np.linalg.norm(held[7:10] - h0[7:10])
     print(f"four wingbeats: orbit {tilt_on:.2e} deg, {1000 * dv_on:.2e} mm/s; held release {tilt_held:.2f} deg, "
           f"{1000 * dv_held:.1f} mm/s")
-    assert tilt_held > 10.0 and tilt_on < 3.0 and tilt_on < 0.1 * tilt_held, (tilt_on, tilt_held)
-    assert dv_on < 0.03 and dv_on < 0.3 * dv_held, (dv_on, dv_held)
+    assert tilt_held > 10.0 and tilt_on < 0.01 and tilt_on < 0.1 * tilt_held, (tilt_on, tilt_held)
+    assert dv_on < 1e-3 and dv_on < 0.3 * dv_held, (dv_on, dv_held)
     # the free robot hovers near upright, not at the held-body trim's pitch
     assert abs(orb.body_pitch) < math.radians(2.0) < abs(tr.body_pitch)
 
@@ -76,9 +76,10 @@ def test_from_the_orbit_the_robot_drifts_far_less_than_from_the_held_body_releas
 def test_the_orbit_repeats_itself_a_wingbeat_on_with_its_command_frozen(found):
     """The orbit is periodic to the settling flight's convergence: flown one wingbeat (294 steps, the robot's
     timestep divides the wingbeat) with its command frozen, the body's velocity, body rates and wing joint
-    velocities come back to where they started (measured: 1.6e-7 m/s, 5.2e-5 rad/s and 3.5e-5 rad/s).  The
-    former settling flight (3 s under the default LQR weights, sim.ORBIT_SETTLE_S and sim.ORBIT_LQR say why)
-    ends in a state that moves by 4.4e-3 m/s, 4.1e-2 and 3.9e-2 rad/s in the same wingbeat."""
+    velocities come back to where they started (largest change of any component, measured: 1.6e-7 m/s,
+    5.2e-5 rad/s and 3.5e-5 rad/s).  A settling flight as the former one (3 s under the default LQR weights,
+    today's yaw limits included; orbit.SETTLE_S and orbit.SETTLE_LQR say why) ends in a state that moves by
+    4.4e-3 m/s, 4.1e-2 and 3.9e-2 rad/s in the same wingbeat."""
     from flapsim.hover.linear import LQRHover, LQRWeights
 
     cfg, tr, orb = found
@@ -232,7 +233,7 @@ def test_find_refuses_a_flight_that_did_not_hover_and_a_corrupt_cache_file_is_ig
 
 def test_a_shifted_orbit_flies_the_same_motion_from_another_clock(found):
     """shifted() moves every absolute time the state holds (the MjData's, the waveform's origin, the last step's,
-    each wing's last step and reversal): started at t = 0 instead of 3.2 s, the robot flies the same motion (to
+    each wing's last step and reversal): started at t = 0 instead of about 10.2 s, the robot flies the same motion (to
     the round-off of times of another size), on either engine."""
     cfg, _, orb = found
     v0 = Hummingbird("robot", config=cfg)

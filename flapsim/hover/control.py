@@ -11,9 +11,9 @@ A controller is any object with
 
 :class:`CascadedHover` is position -> attitude -> wingbeat inputs: second-order
 position and altitude loops give a desired acceleration; it becomes a desired
-tilt and thrust; a geometric attitude loop gives desired moments; the trim's
-control derivatives allocate thrust and moments to amplitude, differential,
-bias and split cycle.
+tilt and thrust; a geometric attitude loop gives desired moments; control
+derivatives (those it is given, else the trim's) allocate thrust and moments to
+amplitude, differential, bias and split cycle.
 """
 
 from __future__ import annotations
@@ -311,7 +311,8 @@ class Sensors:
 #: The simulation clock adds its step at every step and the sample clocks add their periods, so the two drift
 #: apart by round-off that grows with the clock (from 0 in 0.1 ms steps: 6e-13 s at 6 s, 6e-11 s at 30 s):
 #: with an absolute 1e-12 s a sample due at a step slipped to the next one, from 6.0 s of clock on in a pure
-#: clock test, and after about a second of a robot's run (whose clock starts at its orbit's, some 3 s).
+#: clock test, and after about a second of a robot's run (whose clock started at its orbit's, then some 3 s; now
+#: some 10 s).
 SAMPLE_TOL = 1e-3
 
 
@@ -451,7 +452,9 @@ class CascadedHover:
                  derivatives=None):
         """``inertia`` (kg m^2, about the body axes) and ``mass`` (kg) turn the loops' accelerations into moments
         and force.  ``derivatives``: the (4, 4) control derivatives the allocation inverts, d(F_z, M_x, M_y,
-        M_z)/d(inputs) as :attr:`Trim.derivatives`; None (default): those of the trim given to :meth:`reset`.
+        M_z)/d(amplitude, differential, bias, split cycle) as :attr:`Trim.derivatives` (N and N m per unit of
+        each input: per V for the robot's voltages, per rad for the idealised variants' angles, per cycle for
+        the split cycle); None (default): those of the trim given to :meth:`reset`.
         ``sim.run`` gives the nominal robot's for a randomised one (the allocation designed on the nominal
         vehicle, as the LQR is; the drawn robot's own trim stays the feed-forward): on some seeds its own
         held-body derivatives give the amplitude, over its range, twice the split cycle's yaw moment (seeds 0
@@ -462,10 +465,15 @@ class CascadedHover:
         self.inertia = np.asarray(inertia, dtype=float)
         self.mass = float(mass)
         self.derivatives = None if derivatives is None else np.array(derivatives, dtype=float)
-        if self.derivatives is not None and (self.derivatives.shape != (4, 4)
-                                             or not np.all(np.isfinite(self.derivatives))):
-            raise ValueError(f"CascadedHover derivatives must be a finite (4, 4) matrix, got shape "
-                             f"{self.derivatives.shape}")
+        if self.derivatives is not None:
+            D = self.derivatives
+            if D.shape != (4, 4):
+                raise ValueError(f"CascadedHover derivatives must be a (4, 4) matrix, got shape {D.shape}")
+            if not np.all(np.isfinite(D)):
+                raise ValueError("CascadedHover derivatives must be finite, got a NaN or infinite entry")
+            if np.linalg.cond(D) > 1e12:
+                raise ValueError(f"CascadedHover derivatives must be invertible, got condition number "
+                                 f"{np.linalg.cond(D):.3g}")
 
     def reset(self, trim: Trim, setpoint: Setpoint) -> None:
         self.trim = trim

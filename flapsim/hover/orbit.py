@@ -10,21 +10,21 @@ a degree of upright: +0.37 deg).
 ``seconds`` and keeps the whole simulation state at the next stroke reversal: body, drive, wing pitch and wake
 (the native engine's plugin state), with the command in force.  :func:`start` puts a vehicle on it, moved to a
 position and turned to an attitude.  ``sim.orbit_for`` flies it for 10 s with the velocity's acceptable deviation
-0.015 m/s against the LQR's default 0.1 (``sim.ORBIT_SETTLE_S``, ``sim.ORBIT_LQR``), and the state it ends in is periodic
+0.015 m/s against the LQR's default 0.1 (:data:`SETTLE_S`, :data:`SETTLE_LQR`), and the state it ends in is periodic
 to the settling flight's convergence: flown on with its command frozen, a wingbeat later the body's velocity is
 within 1.6e-7 m/s of the start, its rates within 5.2e-5 rad/s and the wings' joint velocities within 3.5e-5
 rad/s; in four wingbeats it tips by 2.1e-4 deg, where after the held-body release it tips by 21.7 deg and its
 velocity changes by 118 mm/s.  It then leaves its hover as the linear model's unstable longitudinal mode says:
 a growing swing in pitch (``tests/test_orbit.py``; README, "Hover").
 
-This is a periodic orbit found by flying the closed loop until it converges, not by a shooting trim.  Until
-this round the settling flight was 3 s under the default weights, and its state moved by 4.4e-3 m/s, 4.1e-2
+This is a periodic orbit found by flying the closed loop until it converges, not by a shooting trim.  Before
+commit 2703635 the settling flight was 3 s under the default weights, and its state moved by 4.4e-3 m/s, 4.1e-2
 and 3.9e-2 rad/s in a wingbeat (0.20 deg and 15.9 mm/s in four): with the default weights the noise-free
 closed loop does not converge at all.  Over 20 s its body's velocity at the same wingbeat phase still changes
 by about 1e-2 m/s from one wingbeat to the next, and over 8 s it holds a longitudinal oscillation of about 18
 wingbeats (0.53 s; body pitch -1.2 to +0.5 deg at the reversals, bias +-0.04 V, far inside the limits).  Single
 changes of the other weights (design delay 2, angle 0.05 or 0.2 rad, rate 1 or 4 rad/s, input fraction 0.1 or
-0.2, update rate 34 or 136 Hz) changed its size (pitch s.d. at the reversals 0.10-1.13 deg against 0.53); a
+0.2, update rate 34 or 136 Hz) changed its size (pitch s.d. at the reversals 0.10-1.13 deg against 0.53 deg); a
 velocity weight of 0.03 m/s left 0.07 deg over 12 s, and 0.015 m/s 0.02 deg, with the body's velocity changing
 by 1.5e-5 m/s a wingbeat at the same phase after 10 s (scratch scripts).
 
@@ -53,11 +53,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 
 import mujoco
 import numpy as np
 
-__all__ = ["Orbit", "find", "start", "on_orbit", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S"]
+__all__ = ["Orbit", "find", "start", "on_orbit", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S",
+           "SETTLE_S", "SETTLE_LQR"]
+
+#: Seconds the free robot flies at its setpoint before its state is kept as the orbit (:func:`find`'s default),
+#: and the LQR weights ``sim.orbit_for`` flies it with (noise-free sensors; the rest as
+#: :class:`~flapsim.hover.linear.LQRWeights`).  With the default weights the noise-free closed loop holds a
+#: longitudinal oscillation of about 18 wingbeats (body pitch -1.2 to +0.5 deg at the reversals) and its body
+#: velocity at the same wingbeat phase changes by about 1e-2 m/s a wingbeat for as long as it flies; with the
+#: velocity's acceptable deviation 0.015 m/s against 0.1 (the oscillation's damping) that change falls to about
+#: 3e-5 m/s by 6 s and stays there (1.5e-5 at 10 s), and a flight from the state it ends in, its command frozen,
+#: swings with the linear model's unstable mode (``tests/test_orbit.py``; scratch scripts measured the rest).
+SETTLE_S = 10.0
+SETTLE_LQR = types.MappingProxyType({"velocity_m_s": 0.015})
 
 #: The settling flight must end this close to its setpoint (m) and this slow (m/s), or find() refuses it.
 SETTLED_M, SETTLED_M_S = 0.05, 0.10
@@ -110,9 +123,10 @@ class Orbit:
         return float(self.plugin[S["t_prev"]])
 
 
-def find(vehicle, trim, controller, *, seconds: float = 10.0, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
-    """Fly ``vehicle`` (the robot, native engine) free at ``position`` under ``controller`` with noise-free
-    sensors for ``seconds`` from the held-body release at ``trim``, and keep its state at the next reversal."""
+def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
+    """Fly ``vehicle`` (the robot, native engine) free at ``position`` (m, world) under ``controller`` with
+    noise-free sensors for ``seconds`` (s) from the held-body release at ``trim``, and keep its state at the
+    next reversal.  (The state is periodic only if the closed loop has converged: see :data:`SETTLE_LQR`.)"""
     from .control import Sensors, Setpoint
     from .drive import VoltageCommand
     from .wingbeat import update_schedule

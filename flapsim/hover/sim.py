@@ -23,16 +23,8 @@ __all__ = ["HoverResult", "run", "trim_for", "orbit_for"]
 _TRIMS: dict = {}
 _LINEAR: dict = {}
 _ORBITS: dict = {}
-#: Seconds the free robot flies at its setpoint before its state is kept as the orbit to start from, and the
-#: LQR weights it flies with there (noise-free sensors; the rest as :class:`~flapsim.hover.linear.LQRWeights`).
-#: With the default weights the noise-free closed loop holds a longitudinal oscillation of about 18 wingbeats
-#: (body pitch -1.2 to +0.5 deg at the reversals) and its body velocity at the same wingbeat phase changes by
-#: about 1e-2 m/s a wingbeat for as long as it flies; with the velocity's acceptable deviation 0.015 m/s
-#: against 0.1 (the oscillation's damping) that change falls to about 2e-5 m/s by 6 s and stays there
-#: (1.5e-5 at 10 s), and a flight from the state it ends in, its command frozen, swings with the linear
-#: model's unstable mode (``tests/test_orbit.py``; scratch scripts measured the rest).
-ORBIT_SETTLE_S = 10.0
-ORBIT_LQR = {"velocity_m_s": 0.015}
+#: The orbit's settling flight: its length (s) and its LQR weights (flapsim.hover.orbit says why).
+ORBIT_SETTLE_S, ORBIT_LQR = orbit_mod.SETTLE_S, orbit_mod.SETTLE_LQR
 
 
 def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):

@@ -44,7 +44,9 @@ class Trim:
         Mean force (N, world x y z) and moment (N m, about the torso's centre
         of mass) over the measured wingbeats at trim.
     derivatives : ndarray (4, 4)
-        d(F_z, M_x, M_y, M_z)/d(amplitude, differential, bias, split_cycle), in N/rad, N m/rad, N m per cycle.
+        d(F_z, M_x, M_y, M_z)/d(amplitude, differential, bias, split_cycle): N and N m per unit of each input
+        (per V for the robot's voltage command, per rad for the idealised variants' angles, per cycle for the
+        split cycle).
     weight : float
         N.
     beats : int
