@@ -248,11 +248,11 @@ def test_open_loop_hover_diverges_in_pitch(flown):
 
 
 @pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR behind the robot's noisy, late "
-                   "sensors the robot does not swing with its linear model's unstable longitudinal mode (period "
-                   "0.82 s): at seeds 0, 1 and 2 it tips over in pitch without a swing (log-linear doubling 0.298, "
-                   "0.255 and 0.273 s, the held model's 0.339 s, the orbit's 0.238 s): that state and command are "
-                   "off the periodic orbit; frozen on the orbit itself it swings with the mode "
-                   "(tests/test_orbit.py)")
+                   "sensors the robot does not swing with its linear model's unstable longitudinal mode at every "
+                   "seed: at seeds 1 and 2 it swings (period 0.809 s, doubling 0.209 and 0.217 s, the held model's "
+                   "0.823 s and 0.339 s), at seed 0 it tips over in pitch without a swing (log-linear doubling "
+                   "0.301 s): that state and command are off the periodic orbit; frozen on the orbit itself it "
+                   "swings with the mode (tests/test_orbit.py)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(

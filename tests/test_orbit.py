@@ -261,7 +261,7 @@ def dataclasses_replace(obj, **kw):
 
 def test_a_randomised_robot_that_needs_yaw_trim_settles_with_its_heading_held(found):
     """Randomised seed 7's yaw moment needs split cycle that a yaw error clipped at 0.3 rad, with its integral
-    held within 0.3 rad s, cannot command (the LQR's yaw gain is about 0.12 per rad): with those former limits
+    held within 0.3 rad s, cannot command (the LQR's yaw gain is about 0.12-0.13 per rad): with those former limits
     its settling flight from the held-body release turns away and keeps turning (measured: a turn a second),
     and does not settle.  With the limits at 1 rad and 1 rad s the same flight holds its heading and settles."""
     from flapsim.hover.linear import LQRHover, LQRWeights

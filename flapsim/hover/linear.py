@@ -432,7 +432,11 @@ class LQRWeights:
     rate_hz : float
         Controller rate, Hz (the model is discretised at it).
     position_m, velocity_m_s, angle_rad, rate_rad_s : float
-        Acceptable position (m), velocity (m/s), attitude (rad) and body-rate (rad/s) deviations.
+        Acceptable position (m), velocity (m/s), attitude (rad) and body-rate (rad/s) deviations.  The body
+        rates are weighed at 1 rad/s: at the former 2 rad/s the robot rocked more behind its sensors, and of
+        ten randomised robots flying the five scenarios 4 passed the acceptance as written and 8 about their own
+        attitude, against 6 and 10 at 1 rad/s (README, randomised vehicles; its gusts reach 4.1-5.4 cm
+        against 3.4-4.8).
     yaw_rad : float
         Acceptable yaw deviation, rad.
     integral_m_s : float
@@ -445,7 +449,7 @@ class LQRWeights:
         The yaw error the controller acts on (and integrates) is clipped to +- this, rad: a vehicle whose
         yaw moment is beyond the split cycle's reach turns, but its position loop, which works in the frame
         of its measured heading, still holds it in place.  The clip must leave the yaw loop the split cycle
-        a vehicle needs: the robot's yaw gain is about 0.12 of split per rad, so at the former 0.3 rad (with
+        a vehicle needs: the robot's yaw gain is about 0.12-0.13 of split per rad, so at the former 0.3 rad (with
         the integral held within 0.3 rad s) it commanded at most about 0.08 of the 0.15 range, and randomised
         seed 7, which needs 0.12-0.13, turned at a turn a second (``tests/test_orbit.py``).
     input_fraction : float
@@ -471,7 +475,7 @@ class LQRWeights:
     position_m: float = 0.03
     velocity_m_s: float = 0.1
     angle_rad: float = 0.1
-    rate_rad_s: float = 2.0
+    rate_rad_s: float = 1.0
     yaw_rad: float = 0.2
     integral_m_s: float = 0.01
     integral_yaw_rad_s: float = 0.1
