@@ -35,7 +35,7 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     position_m = 0.03
     velocity_m_s = 0.1
     angle_rad = 0.1
-    rate_rad_s = 1.0
+    rate_rad_s = 1.0              # body rates, rad/s (the robot's default; 2.0 on the idealised variants)
     yaw_rad = 0.2
     integral_m_s = 0.01           # integral of the position error (LQI), m s
     integral_yaw_rad_s = 0.1      # integral of the yaw error, rad s

@@ -214,12 +214,13 @@ def _bounds(kind):
 
 def _defaults(kind, variant: str = "robot") -> dict:
     """The gains a search starts from: the controller's defaults for the cases' vehicle (the cascaded
-    controller's per variant, :meth:`HoverGains.for_variant`; it started from the idealised variants' before).
+    controller's per variant, :meth:`HoverGains.for_variant`; it started from the idealised variants' before;
+    the LQR's per variant too, :meth:`LQRWeights.for_variant`).
     With cases on several vehicles, the first case's."""
     from .hover.control import HoverGains
     from .hover.linear import LQRWeights
 
-    d = dataclasses.asdict(HoverGains.for_variant(variant) if kind == "cascaded" else LQRWeights())
+    d = dataclasses.asdict(HoverGains.for_variant(variant) if kind == "cascaded" else LQRWeights.for_variant(variant))
     return {n: float(d[n]) for n, _, _ in TUNABLE[kind]}
 
 

@@ -298,3 +298,25 @@ def test_a_repeated_multiplier_returned_as_a_conjugate_pair_still_has_its_real_e
     for u in (a, b):  # a and b lie in the basis's span
         np.testing.assert_allclose(Q @ (Q.T @ u), u, atol=1e-12)
     assert _real_basis(np.stack([a + 0j, a * (1 + 1e-12) + 0j], axis=1)) is None  # parallel: no 2-d eigenspace
+
+
+def test_the_lqr_weights_per_variant_and_where_they_are_used():
+    """The robot weighs its body rates at 1 rad/s, the idealised variants at the class default 2 rad/s;
+    overrides win; the scenario runner and the tuner's search start use the variant's."""
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim import tune
+    from flapsim.hover import sim
+
+    assert linear.LQRWeights().rate_rad_s == 2.0
+    assert linear.LQRWeights.for_variant("robot").rate_rad_s == 1.0
+    assert linear.LQRWeights.for_variant("actuated") == linear.LQRWeights()
+    assert linear.LQRWeights.for_variant("robot", rate_rad_s=3.0).rate_rad_s == 3.0
+    assert linear.LQRWeights.for_variant("robot", angle_rad=0.2) == linear.LQRWeights(rate_rad_s=1.0, angle_rad=0.2)
+    assert tune._defaults("lqr", "robot")["rate_rad_s"] == 1.0
+    assert tune._defaults("lqr", "actuated")["rate_rad_s"] == 2.0
+    robot = dataclasses.replace(scenario_mod.load("hover"), controller_kind="lqr")
+    assert sim.make_controller(robot, 0.0125).weights.rate_rad_s == 1.0
+    tuned = dataclasses.replace(robot, lqr={"rate_rad_s": 1.5})
+    assert sim.make_controller(tuned, 0.0125).weights.rate_rad_s == 1.5

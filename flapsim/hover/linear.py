@@ -432,11 +432,8 @@ class LQRWeights:
     rate_hz : float
         Controller rate, Hz (the model is discretised at it).
     position_m, velocity_m_s, angle_rad, rate_rad_s : float
-        Acceptable position (m), velocity (m/s), attitude (rad) and body-rate (rad/s) deviations.  The body
-        rates are weighed at 1 rad/s: at the former 2 rad/s the robot rocked more behind its sensors, and of
-        ten randomised robots flying the five scenarios 4 passed the acceptance as written and 8 about their own
-        attitude, against 6 and 10 at 1 rad/s (README, randomised vehicles; its gusts reach 4.1-5.4 cm
-        against 3.4-4.8).
+        Acceptable position (m), velocity (m/s), attitude (rad) and body-rate (rad/s) deviations.  The robot's
+        own default body-rate weight is 1 rad/s (:meth:`for_variant`).
     yaw_rad : float
         Acceptable yaw deviation, rad.
     integral_m_s : float
@@ -475,7 +472,7 @@ class LQRWeights:
     position_m: float = 0.03
     velocity_m_s: float = 0.1
     angle_rad: float = 0.1
-    rate_rad_s: float = 1.0
+    rate_rad_s: float = 2.0
     yaw_rad: float = 0.2
     integral_m_s: float = 0.01
     integral_yaw_rad_s: float = 0.1
@@ -498,6 +495,17 @@ class LQRWeights:
                 continue  # 0: no reference model
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"LQR weight {f.name} must be a positive number, got {v!r}")
+
+    @classmethod
+    def for_variant(cls, variant: str, **overrides) -> "LQRWeights":
+        """The default weights of a vehicle variant, with ``overrides`` (what ``sim.run`` and ``flapsim tune``
+        fly).  The robot (behind its own noisy, late sensors) weighs its body rates at 1 rad/s: at 2 rad/s it
+        rocked more, and of ten randomised robots flying the five scenarios 4 passed the acceptance as written
+        and 8 about their own attitude, against 6 and 10 at 1 rad/s (README, randomised vehicles; their gusts
+        reach 4.1-5.4 cm against 3.4-4.8).  The idealised variants (noise-free sensors by default) keep 2 rad/s:
+        at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg."""
+        base = {"robot": {"rate_rad_s": 1.0}}.get(variant, {})
+        return cls(**{**base, **overrides})
 
     def matrices(self, limits=None) -> tuple[np.ndarray, np.ndarray]:
         """Q and R; ``limits`` are the command type's input ranges (default the wingbeat command's)."""

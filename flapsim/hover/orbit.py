@@ -69,8 +69,8 @@ __all__ = ["Orbit", "find", "start", "on_orbit", "shifted", "set_state", "place"
 #: velocity's acceptable deviation 0.015 m/s against 0.1 (the oscillation's damping) that change falls to about
 #: 3e-5 m/s by 6 s and stays there (1.5e-5 at 10 s), and a flight from the state it ends in, its command frozen,
 #: swings with the linear model's unstable mode (``tests/test_orbit.py``; scratch scripts measured the rest).
-#: The body rates stay weighed at 2 rad/s here, the weight it converged with (the flights' LQR weighs them
-#: at 1 rad/s, which rocks the robot less behind its noisy sensors).
+#: The body rates are weighed at 2 rad/s here, the weight it converged with (the robot's flights weigh them
+#: at 1 rad/s, which rocks it less behind its noisy sensors: ``LQRWeights.for_variant``).
 SETTLE_S = 10.0
 SETTLE_LQR = types.MappingProxyType({"velocity_m_s": 0.015, "rate_rad_s": 2.0})
 

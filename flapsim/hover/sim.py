@@ -133,7 +133,7 @@ def make_controller(scenario, mass: float, progress=None):
     if sc.controller == "lqr":
         from .linear import LQRHover, LQRWeights
 
-        return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights(**sc.lqr))
+        return LQRHover(linear_for(sc.variant, sc.aero_config(), progress), LQRWeights.for_variant(sc.variant, **sc.lqr))
     # the allocation on the nominal vehicle's control derivatives (a randomised robot's own trim is the feed-forward)
     nominal = trim_for(sc.variant, sc.aero_config(), progress)
     return CascadedHover(HoverGains.for_variant(sc.variant, **sc.gains), mass=mass, derivatives=nominal.derivatives)
