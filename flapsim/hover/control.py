@@ -358,6 +358,12 @@ def _heading(R: np.ndarray) -> float:
     return math.atan2(R[1, 0], R[0, 0])
 
 
+def _yaw_error(heading: float, setpoint_yaw: float, limit: float) -> float:
+    """The heading's error to the setpoint's yaw, wrapped to (-pi, pi] and clipped to +- ``limit`` (rad): what
+    both controllers' yaw loops act on."""
+    return min(max(math.remainder(heading - setpoint_yaw, 2 * math.pi), -limit), limit)
+
+
 def _rpy_matrix(roll, pitch, yaw):
     cr, sr, cp, sp, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
@@ -471,9 +477,9 @@ class CascadedHover:
                 raise ValueError(f"CascadedHover derivatives must be a (4, 4) matrix, got shape {D.shape}")
             if not np.all(np.isfinite(D)):
                 raise ValueError("CascadedHover derivatives must be finite, got a NaN or infinite entry")
-            if np.linalg.cond(D) > 1e12:
-                raise ValueError(f"CascadedHover derivatives must be invertible, got condition number "
-                                 f"{np.linalg.cond(D):.3g}")
+            cond = np.linalg.cond(D)
+            if cond > 1e12:
+                raise ValueError(f"CascadedHover derivatives must be invertible, got condition number {cond:.3g}")
 
     def reset(self, trim: Trim, setpoint: Setpoint) -> None:
         self.trim = trim
@@ -546,8 +552,7 @@ class CascadedHover:
         R_des = _rpy_matrix(roll_des, pitch_des, heading)
         E = 0.5 * (R_des.T @ R - R.T @ R_des)
         e_R = np.array([E[2, 1], E[0, 2], E[1, 0]])  # attitude error, body frame
-        yaw_err = math.remainder(heading - sp.yaw, 2 * math.pi)
-        e_R[2] += min(max(yaw_err, -g.yaw_error_limit_rad), g.yaw_error_limit_rad)
+        e_R[2] += _yaw_error(heading, sp.yaw, g.yaw_error_limit_rad)
         wa, wy = 2 * math.pi * g.attitude_hz, 2 * math.pi * g.yaw_hz
         kp = np.array([wa * wa, wa * wa, wy * wy])
         kd = np.array([2 * g.attitude_damping * wa] * 2 + [2 * g.yaw_damping * wy])

@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from . import batch
-from .control import _heading
+from .control import _heading, _yaw_error
 from .trim import Trim
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
@@ -597,8 +597,7 @@ class LQRHover:
         e_p = np.clip(raw, -lim, lim)
         e_v = Rz.T @ (reading.velocity - v_ref)
         att = _attitude(R_ref, reading.rotation)  # roll and pitch about the trim; its yaw is second order
-        yl = self.weights.yaw_error_limit_rad
-        att[2] += min(max(math.remainder(heading - setpoint.yaw, 2 * math.pi), -yl), yl)
+        att[2] += _yaw_error(heading, setpoint.yaw, self.weights.yaw_error_limit_rad)
         # the integrals are kept in the setpoint's frame (a turning vehicle keeps what they have learnt) and
         # turned into the heading's frame for the gain
         cs, ss = math.cos(heading - setpoint.yaw), math.sin(heading - setpoint.yaw)

@@ -23,8 +23,6 @@ __all__ = ["HoverResult", "run", "trim_for", "orbit_for"]
 _TRIMS: dict = {}
 _LINEAR: dict = {}
 _ORBITS: dict = {}
-#: The orbit's settling flight: its length (s) and its LQR weights (flapsim.hover.orbit says why).
-ORBIT_SETTLE_S, ORBIT_LQR = orbit_mod.SETTLE_S, orbit_mod.SETTLE_LQR
 
 
 def trim_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
@@ -102,13 +100,13 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
         vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
         tr = trim_for(variant, config, progress, randomize=randomize)
         lm = linear_for(variant, config, progress)  # (the LQR that flies it there)
-        weights = LQRWeights(**ORBIT_LQR)
-        k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": ORBIT_SETTLE_S, "trim": tr.as_dict(),
+        weights = LQRWeights(**orbit_mod.SETTLE_LQR)  # (the settling flight's own: orbit.SETTLE_LQR says why)
+        k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": orbit_mod.SETTLE_S, "trim": tr.as_dict(),
                                                    "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()})
         orb = trim_cache.load_orbit(k, vehicle.command_type)
         if orb is None:
             try:
-                orb = orbit_mod.find(vehicle, tr, LQRHover(lm, weights), seconds=ORBIT_SETTLE_S, progress=progress)
+                orb = orbit_mod.find(vehicle, tr, LQRHover(lm, weights), seconds=orbit_mod.SETTLE_S, progress=progress)
             except ValueError as e:  # the settling flight did not hover: start from the held body instead
                 print(f"flapsim: {e}; this robot starts from the held-body release", file=sys.stderr)
                 orb = None
