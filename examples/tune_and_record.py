@@ -21,6 +21,8 @@ def main(argv=None) -> int:
     p.add_argument("--generations", type=int, default=2)
     p.add_argument("--population", type=int, default=4, help="candidates per generation")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per rollout")
+    p.add_argument("--verify-seconds", type=float, default=6.0,
+                   help="simulated seconds of the rollouts that verify the best candidates before one is kept (0: none)")
     p.add_argument("--fly-seconds", type=float, default=None,
                    help="simulated seconds of the recorded flight (default: the scenario's, 2.5)")
     p.add_argument("--out-dir", default="out/example", help="where the scenario file and the recording go")
@@ -29,8 +31,12 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cases = tune.parse_cases("tilt:0,push:1")
     r = tune.tune(cases, kind="lqr", generations=args.generations, population=args.population,
-                  seconds=args.seconds, backend=tune.LocalBackend(2), progress=print)
-    print(f"cost {r['before']['cost']:.3f} -> {r['best']['cost']:.3f}; weights {r['best']['gains']}")
+                  seconds=args.seconds, verify_seconds=args.verify_seconds, backend=tune.LocalBackend(2),
+                  progress=print)
+    v = r["verification"]
+    print(f"cost {r['before']['cost']:.3f} -> {r['best']['cost']:.3f}"
+          + (f" (over {v['seconds']:g} s {v['candidates'][0]['verified_cost']:.3f} -> {r['best']['verified_cost']:.3f})"
+             if v else "") + f"; weights {r['best']['gains']}")
     path = tune.write_scenario(out / "tilt_tuned.toml", "tilt", r)
     res = sim.run(scenario.load(str(path)), seconds=args.fly_seconds, rrd=str(out / "tilt_tuned.rrd"))
     s = res.summary

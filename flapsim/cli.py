@@ -656,6 +656,10 @@ def main(argv=None) -> int:
     t.add_argument("--population", type=int, default=8, help="candidates per generation")
     t.add_argument("--seconds", type=float, default=1.5, help="simulated seconds per rollout")
     t.add_argument("--seed", type=int, default=0, help="seed of the search")
+    t.add_argument("--verify-seconds", type=float, default=6.0,
+                   help="simulated seconds of the rollouts that verify the best candidates and the starting gains "
+                        "on every case before one is kept (0: keep the search's best unverified)")
+    t.add_argument("--verify-top", type=int, default=3, help="how many of the search's best candidates are verified")
     t.add_argument("--effort-weight", type=float, default=1.0, help="weight of the command effort in the cost")
     t.add_argument("--workers", type=int, default=2, help="local processes (or CPUs of a local Ray instance)")
     t.add_argument("--ray", default=None, metavar="ADDRESS",

@@ -20,6 +20,21 @@ each generation draws ``population`` candidates around the current mean
 Rollouts are independent and run in parallel: on local processes (default)
 or on a Ray cluster; each rollout is deterministic, results are gathered in
 order, so the same seeds give the same result bit for bit on either backend.
+
+Short rollouts do not see what grows slowly: on the robot, the best LQR
+weights of the default search over 1.5 s cases rock the case ``tilt:0``'s
+robot over 6 s (tilt RMS 16.2 deg against the defaults' 4.3).  So the
+search's answer is verified: the starting gains and the ``verify_top`` best
+distinct candidates fly every case again for ``verify_seconds`` (default 6 s,
+the length of ``flapsim hover``), are scored by the same cost over the longer
+runs, and the lowest of those is the result's ``best``: the starting gains
+themselves when no candidate does better over the longer runs.  It sees what
+the cost sees: a tumble or a run that leaves the box scores 1000 or more, but
+the cost weighs tilt by its RMS, so a rocking of some degrees that buys
+smaller position errors can pass (a search of the robot's cascaded gains over
+4 s cases found gains that rock nine of ten randomised robots by 10-34 deg
+in a 6 s hover, and score 5.62 against the starting gains' 8.87 over 6 s, through
+their gusts' smaller errors).  Check a result in ``flapsim hover``.
 """
 
 from __future__ import annotations
@@ -225,8 +240,17 @@ def _defaults(kind, variant: str = "robot") -> dict:
 
 
 def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generations: int = 4, population: int = 8,
-         seconds: float = 1.5, seed: int = 0, effort_weight: float = 1.0, backend=None, progress=None) -> dict:
-    """Run the search (see the module docstring); return the best gains, the costs before and after, the history."""
+         seconds: float = 1.5, seed: int = 0, effort_weight: float = 1.0, verify_seconds: float = 6.0,
+         verify_top: int = 3, backend=None, progress=None) -> dict:
+    """Run the search and verify its best candidates (see the module docstring).
+
+    ``seconds``: simulated seconds per search rollout, s.  ``verify_seconds``: simulated seconds per
+    verification rollout, s (0: no verification; the search's best is the result, as a value not longer than
+    ``seconds`` also gives).  ``verify_top``: how many of the search's best distinct candidates are verified,
+    besides the starting gains.  Returns the best gains (``best``: gains, search cost ``cost``, ``generation``,
+    and ``verified_cost`` where verified), the costs before, the search's own best (``search_best``), the
+    verification (``verification``: its seconds and each verified candidate's costs; None where skipped) and
+    the history."""
     if kind not in TUNABLE:
         raise ValueError(f"kind must be one of {sorted(TUNABLE)}, got {kind!r}")
     for name, v in (("generations", generations), ("population", population)):
@@ -234,6 +258,11 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
             raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
     if not (math.isfinite(seconds) and 0 < seconds <= 60):
         raise ValueError(f"seconds must lie in (0, 60], got {seconds!r}")
+    if isinstance(verify_seconds, bool) or not (isinstance(verify_seconds, (int, float)) and math.isfinite(verify_seconds)
+                                                and 0 <= verify_seconds <= 60):
+        raise ValueError(f"verify_seconds must lie in [0, 60] (0: no verification), got {verify_seconds!r}")
+    if isinstance(verify_top, bool) or not isinstance(verify_top, int) or verify_top < 1:
+        raise ValueError(f"verify_top must be an integer >= 1, got {verify_top!r}")
     cases = list(cases)
     scenarios = [_case_scenario(case) for case in cases]  # every case must load before any simulation work
     names, lo, hi = _bounds(kind)
@@ -250,6 +279,7 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
     backend = backend or LocalBackend()
     say = progress or (lambda msg: None)
     history, best = [], None
+    seen = {}  # every distinct candidate flown: gains (as a tuple) -> (search cost, generation)
     n_elite = max(1, population // 4)
     t_start = time.perf_counter()
     try:
@@ -263,6 +293,8 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
             costs = np.array([np.mean([r["cost"] for r in results[i * len(cases):(i + 1) * len(cases)]])
                               for i in range(population)])
             order = np.argsort(costs, kind="stable")
+            for i in order:
+                seen.setdefault(tuple(gains[i].items()), (float(costs[i]), g))
             if g == 0:
                 before = {"gains": gains[0], "cost": float(costs[0])}
             if best is None or costs[order[0]] < best["cost"]:
@@ -274,12 +306,43 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
                             "rollouts": len(jobs)})
             say(f"tune: generation {g + 1}/{generations}: best {costs[order[0]]:.4f}, best so far {best['cost']:.4f}"
                 f" ({len(jobs)} rollouts, {time.perf_counter() - t_start:.0f} s)")
+        search_best, verification = best, None
+        if verify_seconds > seconds:
+            best, verification = _verify(backend, kind, cases, before, seen, verify_seconds, verify_top, effort_weight,
+                                         say, t_start)
     finally:
         if own:
             backend.close()
     return {"kind": kind, "cases": [str(c) for c in cases], "seconds": seconds, "seed": seed,
             "generations": generations, "population": population, "backend": backend.name,
-            "before": before, "best": best, "history": history, "wall_s": time.perf_counter() - t_start}
+            "before": before, "best": best, "search_best": search_best, "verification": verification,
+            "history": history, "wall_s": time.perf_counter() - t_start}
+
+
+def _verify(backend, kind, cases, before, seen, seconds, top, effort_weight, say, t_start):
+    """Fly the starting gains and the ``top`` best distinct candidates of the search over every case for
+    ``seconds``; return the one with the lowest mean cost over those longer runs (the starting gains on a tie)
+    as the result's ``best``, and the verification's record."""
+    start_key = tuple(before["gains"].items())
+    ranked = sorted((v[0], i, k) for i, (k, v) in enumerate(seen.items()) if k != start_key)[:top]
+    keys = [start_key] + [k for _, _, k in ranked]
+    jobs = [(kind, k, case, seconds, effort_weight) for k in keys for case in cases]
+    results = backend.map(rollout, jobs)
+    n = len(cases)
+    rows = []
+    for j, k in enumerate(keys):
+        rs = results[j * n:(j + 1) * n]
+        cost, generation = seen.get(k, (before["cost"], 0))
+        rows.append({"gains": dict(k), "cost": cost, "generation": generation,
+                     "verified_cost": float(np.mean([r["cost"] for r in rs])),
+                     "failed": [f"{c}: {r['failed']}" for c, r in zip(cases, rs, strict=True) if "failed" in r]})
+    chosen = min(range(len(rows)), key=lambda j: (rows[j]["verified_cost"], j))
+    say(f"tune: verified the starting gains and the {len(keys) - 1} best candidates over {seconds:g} s: "
+        + ", ".join(f"{r['cost']:.4f} -> {r['verified_cost']:.4f}" for r in rows)
+        + f"; kept {'the starting gains' if chosen == 0 else f'candidate {chosen}'}"
+          f" ({len(jobs)} rollouts, {time.perf_counter() - t_start:.0f} s)")
+    best = {k: rows[chosen][k] for k in ("gains", "cost", "generation", "verified_cost")}
+    return best, {"seconds": seconds, "candidates": rows, "chosen": chosen}
 
 
 # ---- scenario output ---------------------------------------------------------------------------------------
@@ -310,7 +373,11 @@ def write_scenario(path, base: str, result: dict) -> Path:
     kind = result["kind"]
     data["name"] = f"{data.get('name', src.stem)}_tuned"
     data["description"] = (f"{data.get('description', '')} Gains from flapsim tune over {', '.join(result['cases'])} "
-                           f"(cost {result['before']['cost']:.4g} -> {result['best']['cost']:.4g}).").strip()
+                           f"(cost {result['before']['cost']:.4g} -> {result['best']['cost']:.4g}"
+                           + (f"; over {result['verification']['seconds']:g} s "
+                              f"{result['verification']['candidates'][0]['verified_cost']:.4g} -> "
+                              f"{result['best']['verified_cost']:.4g}" if result.get("verification") else "")
+                           + ").").strip()
     data["controller_kind"] = kind
     table = "lqr" if kind == "lqr" else "controller"
     data[table] = {**data.get(table, {}), **result["best"]["gains"]}
@@ -382,6 +449,13 @@ def main(args) -> int:
     if not (math.isfinite(args.seconds) and args.seconds > 0):
         print(f"flapsim tune: --seconds must be a finite number > 0, got {args.seconds!r}", file=sys.stderr)
         return 2
+    if not (math.isfinite(args.verify_seconds) and 0 <= args.verify_seconds <= 60):
+        print(f"flapsim tune: --verify-seconds must lie in [0, 60] (0: no verification), got {args.verify_seconds!r}",
+              file=sys.stderr)
+        return 2
+    if args.verify_top < 1:
+        print(f"flapsim tune: --verify-top must be an integer >= 1, got {args.verify_top!r}", file=sys.stderr)
+        return 2
     out_path = Path(args.out) if args.out else None
     if out_path is not None:  # checked before the search, not after it
         from .cli import _writable_dir
@@ -397,8 +471,8 @@ def main(args) -> int:
     backend = RayBackend(args.ray, args.workers) if args.ray else LocalBackend(args.workers)
     try:
         r = tune(cases, kind=args.controller, start=start, generations=args.generations, population=args.population,
-                 seconds=args.seconds, seed=args.seed, effort_weight=args.effort_weight, backend=backend,
-                 progress=say)
+                 seconds=args.seconds, seed=args.seed, effort_weight=args.effort_weight,
+                 verify_seconds=args.verify_seconds, verify_top=args.verify_top, backend=backend, progress=say)
     except ValueError as exc:
         print(f"flapsim tune: {exc}", file=sys.stderr)
         return 2
@@ -419,7 +493,22 @@ def main(args) -> int:
         return 1 if write_error else 0
     print(f"tuned the {r['kind']} controller over {', '.join(r['cases'])} ({r['seconds']:g} s each), "
           f"{r['generations']} generations x {r['population']} candidates on {r['backend']}, {r['wall_s']:.0f} s")
-    print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
+    v = r.get("verification")
+    if not v:
+        print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
+    else:
+        rows, chosen, sb = v["candidates"], v["chosen"], r["search_best"]
+        print(f"cost over {r['seconds']:g} s: before {r['before']['cost']:.4f}, the search's best {sb['cost']:.4f}")
+        print(f"verified over {v['seconds']:g} s: before {rows[0]['verified_cost']:.4f}; its best candidates "
+              + ", ".join(f"{c['cost']:.4f} -> {c['verified_cost']:.4f}" for c in rows[1:]))
+        if chosen == 0:
+            print(f"kept the starting gains: no candidate did better over {v['seconds']:g} s")
+        else:
+            print(f"kept the one with cost {rows[chosen]['cost']:.4f} over {r['seconds']:g} s, "
+                  f"{rows[chosen]['verified_cost']:.4f} over {v['seconds']:g} s "
+                  f"(before: {rows[0]['verified_cost']:.4f})")
+        if sb["gains"] != r["best"]["gains"]:
+            print("(--verify-seconds 0 keeps the search's best unverified)")
     print("best gains: " + ", ".join(f"{k} = {v!r}" for k, v in r["best"]["gains"].items()))  # (all its digits)
     if write_error:
         print(f"flapsim tune: {write_error}", file=sys.stderr)

@@ -6,7 +6,8 @@ import pytest
 
 from flapsim import scenario, tune
 
-SMALL = dict(cases=[tune.Case("tilt", 0)], kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.4, seed=3)
+SMALL = dict(cases=[tune.Case("tilt", 0)], kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.4, seed=3,
+             verify_seconds=0.0)  # (the verification has its own test)
 
 
 def test_cases_parse_and_bad_ones_are_named():
@@ -120,3 +121,77 @@ def test_a_candidate_that_makes_mujoco_reset_scores_worst_and_the_search_goes_on
     monkeypatch.setattr(sim, "run", diverges)
     out = tune.rollout(("cascaded", {"attitude_hz": 99.0}, tune.Case("tilt", 0), 0.4, 1.0))
     assert out["cost"] == 1100.0 and "SimulationDivergedError" in out["failed"]
+
+
+class _Landscape:
+    """A backend whose rollouts cost a closed form of the gains instead of a flight: over short runs the cost
+    falls towards attitude_hz = 5; over runs longer than ``edge_s``, gains above ``limit_hz`` (the edge of a slowly
+    growing oscillation, as the robot's) add ``penalty``.  It records every job."""
+
+    name = "landscape"
+
+    def __init__(self, limit_hz=2.0, penalty=100.0, edge_s=1.0):
+        self.limit_hz, self.penalty, self.edge_s, self.jobs = limit_hz, penalty, edge_s, []
+
+    def map(self, fn, jobs):
+        out = []
+        for kind, gains, case, seconds, effort_weight in jobs:
+            self.jobs.append((dict(gains), seconds))
+            a = dict(gains)["attitude_hz"]
+            cost = 1.0 + (a - 5.0) ** 2 / 10.0
+            if seconds > self.edge_s and a > self.limit_hz:
+                cost += self.penalty
+            out.append({"cost": cost})
+        return out
+
+    def close(self):
+        pass
+
+
+def test_the_search_keeps_only_gains_that_hold_over_the_longer_verification():
+    """The search's best over short rollouts lies past the edge that only longer runs see: the verification
+    flies the starting gains and the best candidates for verify_seconds on every case and keeps the lowest over
+    those runs; where no candidate is past the edge, the search's best is kept."""
+    cases = [tune.Case("tilt", 0), tune.Case("tilt", 1)]
+    kw = dict(kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.5, seed=3, generations=3, population=6)
+    edge = _Landscape()
+    r = tune.tune(cases, **kw, verify_seconds=2.0, verify_top=3, backend=edge)
+    assert r["search_best"]["gains"]["attitude_hz"] > 2.0  # the short runs' best is past the edge...
+    assert r["best"]["gains"]["attitude_hz"] <= 2.0  # ...and is not what is kept
+    v = r["verification"]
+    assert v["seconds"] == 2.0 and len(v["candidates"]) == 4 and v["candidates"][0]["gains"] == r["before"]["gains"]
+    long_jobs = [s for _, s in edge.jobs if s == 2.0]
+    assert len(long_jobs) == 4 * len(cases) and len(edge.jobs) == 3 * 6 * len(cases) + 4 * len(cases)
+    assert r["best"]["verified_cost"] == min(c["verified_cost"] for c in v["candidates"])
+    for c in v["candidates"]:  # each verified cost is the closed form over the longer runs
+        a = c["gains"]["attitude_hz"]
+        assert c["verified_cost"] == pytest.approx(1.0 + (a - 5.0) ** 2 / 10.0 + (100.0 if a > 2.0 else 0.0))
+    # no edge: the verification agrees with the search, whose best is kept
+    flat = _Landscape(penalty=0.0)
+    r2 = tune.tune(cases, **kw, verify_seconds=2.0, verify_top=3, backend=flat)
+    assert r2["best"]["gains"] == r2["search_best"]["gains"] and r2["verification"]["chosen"] > 0
+    # verification off, or not longer than the search's rollouts: the search's best, unverified
+    for vs in (0.0, 0.5):
+        r3 = tune.tune(cases, **kw, verify_seconds=vs, backend=_Landscape())
+        assert r3["verification"] is None and r3["best"] == r3["search_best"] == r["search_best"]
+    for bad, match in (({"verify_seconds": -1.0}, "verify_seconds"), ({"verify_seconds": float("nan")}, "verify_seconds"),
+                       ({"verify_top": 0}, "verify_top")):
+        with pytest.raises(ValueError, match=match):
+            tune.tune(cases, **kw, backend=_Landscape(), **bad)
+
+
+def test_the_command_prints_the_verification_and_the_gains_it_kept(monkeypatch, capsys):
+    from flapsim.cli import main
+
+    monkeypatch.setattr(tune, "LocalBackend", lambda workers: _Landscape())
+    args = ["tune", "--cases", "tilt:0,tilt:1", "--controller", "cascaded", "--start", "attitude_hz=1.5",
+            "--seconds", "0.5", "--generations", "3", "--population", "6", "--seed", "3"]
+    assert main(args + ["--verify-seconds", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "verified over 2 s" in out and "--verify-seconds 0 keeps the search's best" in out
+    kept = float(out.split("attitude_hz = ")[1].split(",")[0])
+    assert kept <= 2.0
+    assert main(args + ["--verify-seconds", "0"]) == 0
+    assert float(capsys.readouterr().out.split("attitude_hz = ")[1].split(",")[0]) > 2.0
+    assert main(args + ["--verify-seconds", "-1"]) == 2
+    assert "--verify-seconds must lie in [0, 60]" in capsys.readouterr().err
