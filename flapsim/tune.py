@@ -31,8 +31,8 @@ runs, and the lowest of those is the result's ``best``: the starting gains
 themselves when no candidate does better over the longer runs.  It sees what
 the cost sees: a tumble or a run that leaves the box scores 1000 or more, but
 the cost weighs tilt by its RMS, so a rocking of some degrees that buys
-smaller position errors can pass (a search of the robot's cascaded gains over
-4 s cases found gains that rock nine of ten randomised robots by 10-34 deg
+smaller position errors can pass (at twice a wingbeat a search of the robot's
+cascaded gains over 4 s cases found gains that rock nine of ten randomised robots by 10-34 deg
 in a 6 s hover, and score 5.62 against the starting gains' 8.87 over 6 s, through
 their gusts' smaller errors).  Check a result in ``flapsim hover``.
 """

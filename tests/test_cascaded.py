@@ -107,3 +107,24 @@ def test_a_randomised_robots_cascaded_controller_allocates_on_the_nominal_robots
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded")
     c = sim.make_controller(sc, 0.0125)
     np.testing.assert_array_equal(c.derivatives, sim.trim_for("robot", sc.aero_config()).derivatives)
+
+
+def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_seed_0_without_its_roll_oscillation():
+    """Twice a wingbeat, the robot's gains put randomised seed 0's attitude loop past its margin: an 8 Hz roll
+    oscillation grows from the release until the differential swings between its limits (README, "Hover").
+    Four times a wingbeat, the default, the same gains hold it."""
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+    from flapsim.hover.control import HoverGains
+
+    assert HoverGains.for_variant("robot").rate_hz == 136.0 and HoverGains.for_variant("actuated").rate_hz == 68.0
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded",
+                             seconds=3.5)
+    fast = sim.run(sc).summary
+    slow = sim.run(dataclasses.replace(sc, gains={"rate_hz": 68.0})).summary
+    assert fast["controller_updates_per_wingbeat"] == 4 and slow["controller_updates_per_wingbeat"] == 2
+    # (measured: 2.7 deg at 136 Hz, 8.6 deg at 68 Hz, from 1 s to 3.5 s; the limits leave +-30 % for round-off)
+    assert fast["max_rocking_deg"] < 4.5 and slow["max_rocking_deg"] > 6.0, (fast["max_rocking_deg"],
+                                                                            slow["max_rocking_deg"])

@@ -379,7 +379,8 @@ class HoverGains:
     Attributes
     ----------
     rate_hz : float
-        Controller rate, Hz (default: twice a wingbeat at 34 Hz).
+        Controller rate, Hz (default: twice a wingbeat at 34 Hz; the robot's: four times,
+        :meth:`for_variant`).
     position_hz, position_damping : float
         Horizontal position loop.
     position_integral_hz : float
@@ -436,9 +437,18 @@ class HoverGains:
         four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these give 2.9 deg, and
         passed on no randomised robot.  Earlier gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7,
         integral 0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier still (at the 0.1 ms
-        step, in the setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg."""
-        base = {"robot": {"attitude_hz": 3.725707, "attitude_damping": 1.54896, "position_hz": 0.580714,
-                          "position_damping": 1.631541, "position_integral_hz": 0.134327, "altitude_hz": 1.005086}
+        step, in the setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg.
+
+        The robot's controller runs four times a wingbeat (136 Hz; the robot's voltage command takes effect
+        when it is written).  At twice a wingbeat, with the same gains, the attitude loop's rate gain (72.5 1/s)
+        is about one update's worth of correction per update, with the loop's delays (the readings'
+        one-wingbeat mean, the motion capture's latency, the drive's response) on top: randomised seed 0
+        grew an 8 Hz roll oscillation to 16.6 deg, and only rate gains within 56-64 1/s held it, which rocked
+        other robots.  At 136 Hz it rocks by 2.8 deg, and no randomised robot by more than 4.2 deg (README,
+        "Hover")."""
+        base = {"robot": {"rate_hz": 136.0, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
+                          "position_hz": 0.580714, "position_damping": 1.631541, "position_integral_hz": 0.134327,
+                          "altitude_hz": 1.005086}
                 }.get(variant, {})
         return cls(**{**base, **overrides})
 
