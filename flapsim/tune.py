@@ -21,9 +21,10 @@ Rollouts are independent and run in parallel: on local processes (default)
 or on a Ray cluster; each rollout is deterministic, results are gathered in
 order, so the same seeds give the same result bit for bit on either backend.
 
-Short rollouts do not see what grows slowly: on the robot, the best LQR
-weights of the default search over 1.5 s cases rock the case ``tilt:0``'s
-robot over 6 s (tilt RMS 16.2 deg against the defaults' 4.3).  So the
+Short rollouts do not see what grows slowly: on the robot, with its LQR
+twice a wingbeat, the best weights of the default search over 1.5 s cases
+rocked the case ``tilt:0``'s robot over 6 s (tilt RMS 16.2 deg against the
+defaults' 4.3).  So the
 search's answer is verified: the starting gains and the ``verify_top`` best
 distinct candidates fly every case again for ``verify_seconds`` (default 6 s,
 the length of ``flapsim hover``), are scored by the same cost over the longer

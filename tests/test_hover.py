@@ -171,12 +171,15 @@ def test_attitude_spread_against_a_cone_of_known_angles():
 
 
 def test_the_controller_runs_at_fixed_wingbeat_phases():
-    """The controller's updates are locked to the wingbeat (twice a beat at 68 Hz and 34 Hz), so their phase
-    against the stroke reversals, where commands latch, cannot drift however long the run."""
+    """The controller's updates are locked to the wingbeat (the robot's LQR four times a beat at 136 Hz and
+    34 Hz; twice at 68 Hz), so their phase against the stroke reversals cannot drift however long the run."""
     r = sim.run(dataclasses.replace(scenario_mod.load("hover"), seconds=1.0))
     s = r.summary
-    assert s["controller_updates_per_wingbeat"] == 2
-    assert s["controller_phase_spread"] < 0.02  # of an update period: one 0.1 ms step is 0.0068
+    assert s["controller_updates_per_wingbeat"] == 4
+    assert s["controller_phase_spread"] < 0.02  # (0.0068 measured: half a step of the 73.5 between updates)
+    assert len(r.t) == pytest.approx(4 * 34 * 1.0, abs=2)
+    r = sim.run(dataclasses.replace(scenario_mod.load("hover"), seconds=1.0, lqr={"rate_hz": 68.0}))
+    assert r.summary["controller_updates_per_wingbeat"] == 2 and r.summary["controller_phase_spread"] < 0.02
     assert len(r.t) == pytest.approx(2 * 34 * 1.0, abs=2)
 
 
@@ -247,13 +250,11 @@ def test_open_loop_hover_diverges_in_pitch(flown):
     assert flown["tilt"].summary["max_tilt_deg"] < 20.0
 
 
-@pytest.mark.xfail(strict=True, reason="from the command frozen after 1 s of LQR behind the robot's noisy, late "
-                   "sensors the robot does not swing with its linear model's unstable longitudinal mode at every "
-                   "seed: at seeds 1 and 2 it swings (period 0.809 s, doubling 0.209 and 0.217 s, the held model's "
-                   "0.823 s and 0.339 s), at seed 0 it tips over in pitch without a swing (log-linear doubling "
-                   "0.301 s): that state and command are off the periodic orbit; frozen on the orbit itself it "
-                   "swings with the mode (tests/test_orbit.py)")
 def test_open_loop_swings_with_the_linear_models_unstable_mode(flown):
+    """From the command frozen after 1 s of LQR behind the robot's noisy, late sensors the robot swings in pitch
+    with its linear model's unstable longitudinal mode, at three seeds of the noise (measured: periods 0.721,
+    0.772 and 0.868 s, doubling 0.230, 0.235 and 0.215 s; the held model's 0.823 s and 0.339 s).  With the LQR
+    twice a wingbeat this was a strict xfail: seed 0 tipped over in pitch without a swing."""
     sc = scenario_mod.load("open_loop")
     lin = next(m for m in sim.linear_for(sc.variant, sc.aero_config()).modes(
         ("x", "z", "vx", "vz", "pitch", "q")) if m.kind == "unstable oscillatory")

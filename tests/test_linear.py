@@ -313,7 +313,9 @@ def test_the_lqr_weights_per_variant_and_where_they_are_used():
     assert linear.LQRWeights.for_variant("robot").rate_rad_s == 1.0
     assert linear.LQRWeights.for_variant("actuated") == linear.LQRWeights()
     assert linear.LQRWeights.for_variant("robot", rate_rad_s=3.0).rate_rad_s == 3.0
-    assert linear.LQRWeights.for_variant("robot", angle_rad=0.2) == linear.LQRWeights(rate_rad_s=1.0, angle_rad=0.2)
+    assert linear.LQRWeights.for_variant("robot", angle_rad=0.2) == linear.LQRWeights(rate_rad_s=1.0, angle_rad=0.2,
+                                                                                      rate_hz=136.0)
+    assert linear.LQRWeights.for_variant("robot").rate_hz == 136.0 and linear.LQRWeights().rate_hz == 68.0
     assert tune._defaults("lqr", "robot")["rate_rad_s"] == 1.0
     assert tune._defaults("lqr", "actuated")["rate_rad_s"] == 2.0
     robot = dataclasses.replace(scenario_mod.load("hover"), controller_kind="lqr")

@@ -503,8 +503,13 @@ class LQRWeights:
         rocked more, and of ten randomised robots flying the five scenarios 4 passed the acceptance as written
         and 8 about their own attitude, against 6 and 10 at 1 rad/s (README, randomised vehicles; their gusts
         reach 4.1-5.4 cm against 3.4-4.8).  The idealised variants (noise-free sensors by default) keep 2 rad/s:
-        at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg."""
-        base = {"robot": {"rate_rad_s": 1.0}}.get(variant, {})
+        at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg.
+        The robot's LQR runs four times a wingbeat (136 Hz; its voltage command takes effect when it is
+        written): at twice a wingbeat 6 of the ten randomised robots passed the acceptance as written, and
+        its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 (the most these four inputs reach: README, randomised
+        vehicles) and 3.4-4.6 cm.  The orbit's settling flight keeps its own weights
+        (``orbit.SETTLE_LQR``, twice a wingbeat)."""
+        base = {"robot": {"rate_rad_s": 1.0, "rate_hz": 136.0}}.get(variant, {})
         return cls(**{**base, **overrides})
 
     def matrices(self, limits=None) -> tuple[np.ndarray, np.ndarray]:
