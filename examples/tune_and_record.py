@@ -34,9 +34,9 @@ def main(argv=None) -> int:
                   seconds=args.seconds, verify_seconds=args.verify_seconds, backend=tune.LocalBackend(2),
                   progress=print)
     v = r["verification"]
-    print(f"cost {r['before']['cost']:.3f} -> {r['best']['cost']:.3f}"
-          + (f" (over {v['seconds']:g} s {v['candidates'][0]['verified_cost']:.3f} -> {r['best']['verified_cost']:.3f})"
-             if v else "") + f"; weights {r['best']['gains']}")
+    print(f"cost over {args.seconds:g} s {r['before']['cost']:.3f} -> {r['best']['cost']:.3f}"
+          + (f" (verified over {v['seconds']:g} s {v['candidates'][0]['verified_cost']:.3f} -> "
+             f"{r['best']['verified_cost']:.3f})" if v and v.get("candidates") else "") + f"; weights {r['best']['gains']}")
     path = tune.write_scenario(out / "tilt_tuned.toml", "tilt", r)
     res = sim.run(scenario.load(str(path)), seconds=args.fly_seconds, rrd=str(out / "tilt_tuned.rrd"))
     s = res.summary

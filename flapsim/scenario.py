@@ -27,11 +27,11 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     yaw_deg = 0.0
 
     [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
-    rate_hz = 68.0
+    rate_hz = 136.0               # Hz (the robot's default, four updates a wingbeat; 68.0 on the idealised variants)
     attitude_hz = 5.0
 
     [lqr]                         # LQRWeights (Bryson's rule): acceptable deviations, SI units
-    rate_hz = 68.0
+    rate_hz = 136.0               # Hz (the robot's default; 68.0 on the idealised variants)
     position_m = 0.03
     velocity_m_s = 0.1
     angle_rad = 0.1

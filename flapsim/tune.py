@@ -29,13 +29,15 @@ search's answer is verified: the starting gains and the ``verify_top`` best
 distinct candidates fly every case again for ``verify_seconds`` (default 6 s,
 the length of ``flapsim hover``), are scored by the same cost over the longer
 runs, and the lowest of those is the result's ``best``: the starting gains
-themselves when no candidate does better over the longer runs.  It sees what
-the cost sees: a tumble or a run that leaves the box scores 1000 or more, but
-the cost weighs tilt by its RMS, so a rocking of some degrees that buys
-smaller position errors can pass (at twice a wingbeat a search of the robot's
-cascaded gains over 4 s cases found gains that rock nine of ten randomised robots by 10-34 deg
-in a 6 s hover, and score 5.62 against the starting gains' 8.87 over 6 s, through
-their gusts' smaller errors).  Check a result in ``flapsim hover``.
+themselves when no candidate does better over the longer runs.  The cost sees
+a tumble or a run that leaves the box (1000 or more), but it weighs tilt by
+its RMS, so a rocking that buys smaller position errors scores well (at twice
+a wingbeat a search of the robot's cascaded gains over 4 s cases found gains
+that rock nine of ten randomised robots by 10-34 deg in a 6 s hover, and
+score 5.62 against the starting gains' 8.87 over 6 s, through their gusts'
+smaller errors).  So the verification also refuses a candidate that, on any
+case, rocks over the last half of its longer run by more than 5 deg (the
+acceptance's tilt limit) and by 1 deg more than the starting gains do.
 """
 
 from __future__ import annotations
@@ -150,7 +152,22 @@ def rollout(job: tuple) -> dict:
     # RMS, not max: the max is the start's own tilt in a tilt case and would hide a sustained rocking
     tilt = float(np.sqrt(np.mean(res.tilt_deg ** 2)))
     cost = (rms / 0.02) ** 2 + (tilt / 10.0) ** 2 + effort_weight * effort
-    return {"cost": cost, "position_rms_m": rms, "tilt_rms_deg": tilt, "effort": effort}
+    return {"cost": cost, "position_rms_m": rms, "tilt_rms_deg": tilt, "effort": effort,
+            "late_rocking_deg": _late_rocking_deg(res)}
+
+
+def _late_rocking_deg(res) -> float:
+    """The largest angle, deg, between the body's z axis and its mean direction over the second half of a run
+    (``max_rocking_deg`` of :func:`flapsim.hover.sim.run`'s summary, over the run's last half: after the cases'
+    disturbances, where a sustained or growing rocking shows)."""
+    from .hover.control import _rpy_matrix
+    from .hover.sim import _attitude_spread
+
+    if len(res.t) < 2:
+        return 0.0
+    late = res.t >= res.t[0] + 0.5 * (res.t[-1] - res.t[0])
+    up = np.array([_rpy_matrix(*np.radians(r))[:, 2] for r in res.rpy_deg[late]])
+    return float(_attitude_spread(up)["max_rocking_deg"] or 0.0)
 
 
 def rollout_batch(jobs: list) -> list:
@@ -246,8 +263,8 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
     """Run the search and verify its best candidates (see the module docstring).
 
     ``seconds``: simulated seconds per search rollout, s.  ``verify_seconds``: simulated seconds per
-    verification rollout, s (0: no verification; the search's best is the result, as a value not longer than
-    ``seconds`` also gives).  ``verify_top``: how many of the search's best distinct candidates are verified,
+    verification rollout, s (0, or a value not longer than ``seconds``: no verification, and the search's best
+    is the result).  ``verify_top``: at most how many of the search's best distinct candidates are verified,
     besides the starting gains.  Returns the best gains (``best``: gains, search cost ``cost``, ``generation``,
     and ``verified_cost`` where verified), the costs before, the search's own best (``search_best``), the
     verification (``verification``: its seconds and each verified candidate's costs; None where skipped) and
@@ -309,8 +326,16 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
                 f" ({len(jobs)} rollouts, {time.perf_counter() - t_start:.0f} s)")
         search_best, verification = best, None
         if verify_seconds > seconds:
-            best, verification = _verify(backend, kind, cases, before, seen, verify_seconds, verify_top, effort_weight,
-                                         say, t_start)
+            try:
+                best, verification = _verify(backend, kind, cases, before, seen, verify_seconds, verify_top,
+                                             effort_weight, say, t_start)
+            except Exception as exc:  # (a lost worker, say: the finished search is kept, unverified, and says so)
+                verification = {"seconds": verify_seconds, "error": f"{type(exc).__name__}: {exc}", "candidates": [],
+                                "chosen": None}
+                say(f"tune: the verification failed ({verification['error']}); the search's best is kept unverified")
+        elif verify_seconds > 0:
+            say(f"tune: no verification: verify_seconds ({verify_seconds:g} s) is not longer than the search's "
+                f"rollouts ({seconds:g} s)")
     finally:
         if own:
             backend.close()
@@ -320,10 +345,20 @@ def tune(cases, *, kind: str = "cascaded", start: dict | None = None, generation
             "history": history, "wall_s": time.perf_counter() - t_start}
 
 
+#: The verification refuses a candidate that rocks by more than this over the last half of a case's longer run,
+#: deg (the acceptance's tilt limit), where the starting gains rock less (ROCK_MARGIN_DEG below their own).
+ROCK_LIMIT_DEG = 5.0
+ROCK_MARGIN_DEG = 1.0
+
+
 def _verify(backend, kind, cases, before, seen, seconds, top, effort_weight, say, t_start):
     """Fly the starting gains and the ``top`` best distinct candidates of the search over every case for
     ``seconds``; return the one with the lowest mean cost over those longer runs (the starting gains on a tie)
-    as the result's ``best``, and the verification's record."""
+    as the result's ``best``, and the verification's record.  A candidate is refused, whatever its cost, if on
+    any case it rocks over the run's last half by more than :data:`ROCK_LIMIT_DEG` and by more than
+    :data:`ROCK_MARGIN_DEG` beyond the starting gains on that case: the cost weighs tilt by its RMS, and
+    gains that rock a robot by 14-20 deg scored lower than the starting gains through smaller position
+    errors."""
     start_key = tuple(before["gains"].items())
     ranked = sorted((v[0], i, k) for i, (k, v) in enumerate(seen.items()) if k != start_key)[:top]
     keys = [start_key] + [k for _, _, k in ranked]
@@ -331,18 +366,33 @@ def _verify(backend, kind, cases, before, seen, seconds, top, effort_weight, say
     results = backend.map(rollout, jobs)
     n = len(cases)
     rows = []
+    start_rock = [r.get("late_rocking_deg") for r in results[:n]]
     for j, k in enumerate(keys):
         rs = results[j * n:(j + 1) * n]
         cost, generation = seen.get(k, (before["cost"], 0))
+        rock = [r.get("late_rocking_deg") for r in rs]
+        refused = None
+        if j:
+            for c, r0, r1 in zip(cases, start_rock, rock, strict=True):
+                if r1 is not None and r1 > ROCK_LIMIT_DEG and (r0 is None or r1 > r0 + ROCK_MARGIN_DEG):
+                    refused = (f"rocks by {r1:.1f} deg on {c} over the last half of {seconds:g} s "
+                               f"(the starting gains: {'-' if r0 is None else f'{r0:.1f}'} deg)")
+                    break
+        verified = float(np.mean([r["cost"] for r in rs]))
+        if j and refused is None and not math.isfinite(verified):
+            refused = "has a cost that is not a finite number over the longer runs"
         rows.append({"gains": dict(k), "cost": cost, "generation": generation,
-                     "verified_cost": float(np.mean([r["cost"] for r in rs])),
+                     "verified_cost": verified, "late_rocking_deg": rock,
+                     "refused": refused,
                      "failed": [f"{c}: {r['failed']}" for c, r in zip(cases, rs, strict=True) if "failed" in r]})
-    chosen = min(range(len(rows)), key=lambda j: (rows[j]["verified_cost"], j))
-    say(f"tune: verified the starting gains and the {len(keys) - 1} best candidates over {seconds:g} s: "
-        + ", ".join(f"{r['cost']:.4f} -> {r['verified_cost']:.4f}" for r in rows)
+    chosen = min((j for j in range(len(rows)) if rows[j]["refused"] is None),
+                 key=lambda j: (rows[j]["verified_cost"], j))
+    say(f"tune: verified the starting gains and {f'the {len(keys) - 1} best candidates' if len(keys) > 1 else 'no other candidate (the search flew none)'} over {seconds:g} s: "
+        + ", ".join(f"{r['cost']:.4f} -> {r['verified_cost']:.4f}" + (" (refused: rocks)" if r["refused"] else "")
+                    for r in rows)
         + f"; kept {'the starting gains' if chosen == 0 else f'candidate {chosen}'}"
           f" ({len(jobs)} rollouts, {time.perf_counter() - t_start:.0f} s)")
-    best = {k: rows[chosen][k] for k in ("gains", "cost", "generation", "verified_cost")}
+    best = {k: rows[chosen][k] for k in ("gains", "cost", "generation", "verified_cost", "failed")}
     return best, {"seconds": seconds, "candidates": rows, "chosen": chosen}
 
 
@@ -374,10 +424,12 @@ def write_scenario(path, base: str, result: dict) -> Path:
     kind = result["kind"]
     data["name"] = f"{data.get('name', src.stem)}_tuned"
     data["description"] = (f"{data.get('description', '')} Gains from flapsim tune over {', '.join(result['cases'])} "
-                           f"(cost {result['before']['cost']:.4g} -> {result['best']['cost']:.4g}"
-                           + (f"; over {result['verification']['seconds']:g} s "
+                           f"(cost over {result['seconds']:g} s {result['before']['cost']:.4g} -> "
+                           f"{result['best']['cost']:.4g}"
+                           + (f"; verified over {result['verification']['seconds']:g} s "
                               f"{result['verification']['candidates'][0]['verified_cost']:.4g} -> "
-                              f"{result['best']['verified_cost']:.4g}" if result.get("verification") else "")
+                              f"{result['best']['verified_cost']:.4g}"
+                              if (result.get("verification") or {}).get("candidates") else "")
                            + ").").strip()
     data["controller_kind"] = kind
     table = "lqr" if kind == "lqr" else "controller"
@@ -495,21 +547,34 @@ def main(args) -> int:
     print(f"tuned the {r['kind']} controller over {', '.join(r['cases'])} ({r['seconds']:g} s each), "
           f"{r['generations']} generations x {r['population']} candidates on {r['backend']}, {r['wall_s']:.0f} s")
     v = r.get("verification")
-    if not v:
+    if not v or v.get("error"):
         print(f"cost before: {r['before']['cost']:.4f}   after: {r['best']['cost']:.4f}")
+        if v:
+            print(f"flapsim tune: the verification failed ({v['error']}): these gains are the search's best, "
+                  "unverified", file=sys.stderr)
+        elif args.verify_seconds > 0:
+            print(f"(not verified: --verify-seconds {args.verify_seconds:g} is not longer than --seconds "
+                  f"{args.seconds:g})")
     else:
         rows, chosen, sb = v["candidates"], v["chosen"], r["search_best"]
         print(f"cost over {r['seconds']:g} s: before {r['before']['cost']:.4f}, the search's best {sb['cost']:.4f}")
-        print(f"verified over {v['seconds']:g} s: before {rows[0]['verified_cost']:.4f}; its best candidates "
-              + ", ".join(f"{c['cost']:.4f} -> {c['verified_cost']:.4f}" for c in rows[1:]))
+        print(f"verified over {v['seconds']:g} s: before {rows[0]['verified_cost']:.4f}; "
+              + ("its best candidates " + ", ".join(f"{c['cost']:.4f} -> {c['verified_cost']:.4f}" for c in rows[1:])
+                 if len(rows) > 1 else "no other candidate"))
+        for c in rows[1:]:
+            if c.get("refused"):
+                print(f"refused the one with cost {c['cost']:.4f} over {r['seconds']:g} s: it {c['refused']}")
         if chosen == 0:
-            print(f"kept the starting gains: no candidate did better over {v['seconds']:g} s")
+            print(f"kept the starting gains: no candidate did better over {v['seconds']:g} s"
+                  + (" without rocking" if any(c.get("refused") for c in rows) else ""))
         else:
             print(f"kept the one with cost {rows[chosen]['cost']:.4f} over {r['seconds']:g} s, "
                   f"{rows[chosen]['verified_cost']:.4f} over {v['seconds']:g} s "
                   f"(before: {rows[0]['verified_cost']:.4f})")
         if sb["gains"] != r["best"]["gains"]:
             print("(--verify-seconds 0 keeps the search's best unverified)")
+        for f in rows[chosen]["failed"]:
+            print(f"flapsim tune: the kept gains failed a longer run: {f}", file=sys.stderr)
     print("best gains: " + ", ".join(f"{k} = {v!r}" for k, v in r["best"]["gains"].items()))  # (all its digits)
     if write_error:
         print(f"flapsim tune: {write_error}", file=sys.stderr)

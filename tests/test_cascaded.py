@@ -110,9 +110,9 @@ def test_a_randomised_robots_cascaded_controller_allocates_on_the_nominal_robots
 
 
 def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_seed_0_without_its_roll_oscillation():
-    """Twice a wingbeat, the robot's gains put randomised seed 0's attitude loop past its margin: an 8 Hz roll
-    oscillation grows from the release until the differential swings between its limits (README, "Hover").
-    Four times a wingbeat, the default, the same gains hold it."""
+    """Twice a wingbeat, the robot's gains put randomised seed 0's attitude loop past its margin (a growing
+    roll oscillation, README "Hover"): it rocks by more over 3.5 s.  Four times a wingbeat, the default, the
+    same gains hold it."""
     import dataclasses
 
     from flapsim import scenario as scenario_mod
@@ -125,6 +125,7 @@ def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_see
     fast = sim.run(sc).summary
     slow = sim.run(dataclasses.replace(sc, gains={"rate_hz": 68.0})).summary
     assert fast["controller_updates_per_wingbeat"] == 4 and slow["controller_updates_per_wingbeat"] == 2
-    # (measured: 2.7 deg at 136 Hz, 8.6 deg at 68 Hz, from 1 s to 3.5 s; the limits leave +-30 % for round-off)
+    # (measured: 2.7 deg at 136 Hz, 8.6 deg at 68 Hz, from 1 s to 3.5 s; the limits sit between, with room for
+    # round-off on either side)
     assert fast["max_rocking_deg"] < 4.5 and slow["max_rocking_deg"] > 6.0, (fast["max_rocking_deg"],
                                                                             slow["max_rocking_deg"])

@@ -39,7 +39,7 @@ def test_the_gymnasium_example_rolls_out_both_policies():
 def test_tune_and_record_writes_a_scenario_and_a_recording(tmp_path):
     out = _run("tune_and_record.py", "--generations", "1", "--population", "2", "--seconds", "0.3",
                "--verify-seconds", "0.5", "--fly-seconds", "0.3", "--out-dir", str(tmp_path))
-    assert "cost " in out and "over 0.5 s" in out and (tmp_path / "tilt_tuned.toml").is_file()
+    assert "cost over 0.3 s" in out and "(verified over 0.5 s " in out and (tmp_path / "tilt_tuned.toml").is_file()
     assert (tmp_path / "tilt_tuned.rrd").stat().st_size > 10_000
 
 

@@ -1,5 +1,6 @@
 """flapsim tune: it lowers the cost on a small problem; local processes and Ray agree for the same seeds."""
 
+import math
 import tomllib
 
 import pytest
@@ -130,8 +131,8 @@ class _Landscape:
 
     name = "landscape"
 
-    def __init__(self, limit_hz=2.0, penalty=100.0, edge_s=1.0):
-        self.limit_hz, self.penalty, self.edge_s, self.jobs = limit_hz, penalty, edge_s, []
+    def __init__(self, limit_hz=2.0, penalty=100.0, edge_s=1.0, rock_hz=math.inf):
+        self.limit_hz, self.penalty, self.edge_s, self.rock_hz, self.jobs = limit_hz, penalty, edge_s, rock_hz, []
 
     def map(self, fn, jobs):
         out = []
@@ -141,7 +142,8 @@ class _Landscape:
             cost = 1.0 + (a - 5.0) ** 2 / 10.0
             if seconds > self.edge_s and a > self.limit_hz:
                 cost += self.penalty
-            out.append({"cost": cost})
+            # the rocking over a run's last half: 20 deg past rock_hz over longer runs, else 2 deg
+            out.append({"cost": cost, "late_rocking_deg": 20.0 if seconds > self.edge_s and a > self.rock_hz else 2.0})
         return out
 
     def close(self):
@@ -193,5 +195,38 @@ def test_the_command_prints_the_verification_and_the_gains_it_kept(monkeypatch, 
     assert kept <= 2.0
     assert main(args + ["--verify-seconds", "0"]) == 0
     assert float(capsys.readouterr().out.split("attitude_hz = ")[1].split(",")[0]) > 2.0
+    assert main(args + ["--verify-seconds", "0.4"]) == 0  # (not longer than --seconds: said, not silent)
+    assert "(not verified: --verify-seconds 0.4 is not longer than --seconds 0.5)" in capsys.readouterr().out
     assert main(args + ["--verify-seconds", "-1"]) == 2
     assert "--verify-seconds must lie in [0, 60]" in capsys.readouterr().err
+
+
+def test_the_verification_refuses_gains_that_rock_whatever_their_cost():
+    """The cost weighs tilt by its RMS, so gains that rock a robot can score lower; the verification refuses a
+    candidate that rocks by more than 5 deg over the last half of a longer run, where the starting gains rock
+    less, and keeps the lowest cost among the rest (here the cost has no edge: only the rocking tells)."""
+    cases = [tune.Case("tilt", 0), tune.Case("tilt", 1)]
+    kw = dict(kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.5, seed=3, generations=3, population=6)
+    rocks = _Landscape(penalty=0.0, rock_hz=2.0)
+    r = tune.tune(cases, **kw, verify_seconds=2.0, verify_top=3, backend=rocks)
+    v = r["verification"]
+    refused = [c for c in v["candidates"] if c["refused"]]
+    assert refused and all(c["gains"]["attitude_hz"] > 2.0 for c in refused)
+    assert all("rocks by 20.0 deg" in c["refused"] for c in refused)
+    assert r["best"]["gains"]["attitude_hz"] <= 2.0 and v["candidates"][0]["refused"] is None
+    kept = [c for c in v["candidates"] if not c["refused"]]
+    assert r["best"]["verified_cost"] == min(c["verified_cost"] for c in kept)
+    assert min(c["verified_cost"] for c in refused) < r["best"]["verified_cost"]  # (refused despite a lower cost)
+
+
+def test_a_verification_that_fails_keeps_the_finished_search_unverified_and_says_so():
+    class LostWorker(_Landscape):
+        def map(self, fn, jobs):
+            if any(seconds > self.edge_s for *_, seconds, _w in jobs):
+                raise RuntimeError("a worker process died")
+            return super().map(fn, jobs)
+
+    cases = [tune.Case("tilt", 0)]
+    r = tune.tune(cases, kind="cascaded", start={"attitude_hz": 1.5}, seconds=0.5, seed=3, generations=2,
+                  population=4, verify_seconds=2.0, backend=LostWorker())
+    assert r["best"] == r["search_best"] and "a worker process died" in r["verification"]["error"]

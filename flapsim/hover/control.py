@@ -434,7 +434,7 @@ class HoverGains:
         decimals: attitude 3.73 Hz with damping 1.55, position 0.581 Hz with damping 1.63, position integral
         0.134 Hz, altitude 1.01 Hz (README, "Hover").  The former ones (attitude 3.39 Hz with damping 1.38,
         position 0.595 Hz with damping 1.62, integral 0.135 Hz, altitude 1.08 Hz), the best of the default
-        four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these give 2.9 deg, and
+        four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these gave 2.9 deg (both at 68 Hz), and
         passed on no randomised robot.  Earlier gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7,
         integral 0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier still (at the 0.1 ms
         step, in the setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg.

@@ -499,8 +499,8 @@ class LQRWeights:
     @classmethod
     def for_variant(cls, variant: str, **overrides) -> "LQRWeights":
         """The default weights of a vehicle variant, with ``overrides`` (what ``sim.run`` and ``flapsim tune``
-        fly).  The robot (behind its own noisy, late sensors) weighs its body rates at 1 rad/s: at 2 rad/s it
-        rocked more, and of ten randomised robots flying the five scenarios 4 passed the acceptance as written
+        fly).  The robot (behind its own noisy, late sensors) weighs its body rates at 1 rad/s: at 2 rad/s (both
+        measured at 68 Hz) it rocked more, and of ten randomised robots flying the five scenarios 4 passed the acceptance as written
         and 8 about their own attitude, against 6 and 10 at 1 rad/s (README, randomised vehicles; their gusts
         reach 4.1-5.4 cm against 3.4-4.8).  The idealised variants (noise-free sensors by default) keep 2 rad/s:
         at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg.

@@ -34,8 +34,9 @@ __all__ = ["WingbeatCommand", "LIMITS", "ModulatedWingbeat", "update_schedule"]
 def update_schedule(rate_hz: float, frequency: float, phase: float) -> tuple[int, float]:
     """When a controller of ``rate_hz`` (Hz) runs on a wingbeat of ``frequency`` (Hz), from wingbeat ``phase``:
     ``(per_beat, first)``, its whole number of updates a wingbeat and the phase (wingbeats) of its first one
-    after ``phase``.  The updates sit at fixed wingbeat phases midway between the stroke reversals at which
-    commands latch (:class:`ModulatedWingbeat`); on a step count instead (147 steps against 294.1 a beat) the
+    after ``phase``.  The updates sit at fixed wingbeat phases, (k + 1/2) / per_beat: at two a wingbeat
+    midway between the stroke reversals at which the servo pattern's commands latch (:class:`ModulatedWingbeat`;
+    the robot's voltage command takes effect when written, and its controllers update four times a wingbeat); on a step count instead (147 steps against 294.1 a beat) the
     update drifted through the latch by half a beat every 37 s, and the loop's stability with it.  Each next
     update is ``1 / per_beat`` of a wingbeat later."""
     per_beat = max(1, int(round(rate_hz / frequency)))
