@@ -423,8 +423,9 @@ def write_scenario(path, base: str, result: dict) -> Path:
     data = tomllib.loads(src.read_text())
     kind = result["kind"]
     data["name"] = f"{data.get('name', src.stem)}_tuned"
+    over = f" over {result['seconds']:g} s" if "seconds" in result else ""
     data["description"] = (f"{data.get('description', '')} Gains from flapsim tune over {', '.join(result['cases'])} "
-                           f"(cost over {result['seconds']:g} s {result['before']['cost']:.4g} -> "
+                           f"(cost{over} {result['before']['cost']:.4g} -> "
                            f"{result['best']['cost']:.4g}"
                            + (f"; verified over {result['verification']['seconds']:g} s "
                               f"{result['verification']['candidates'][0]['verified_cost']:.4g} -> "
