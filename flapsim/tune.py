@@ -160,14 +160,12 @@ def _late_rocking_deg(res) -> float:
     """The largest angle, deg, between the body's z axis and its mean direction over the second half of a run
     (``max_rocking_deg`` of :func:`flapsim.hover.sim.run`'s summary, over the run's last half: after the cases'
     disturbances, where a sustained or growing rocking shows)."""
-    from .hover.control import _rpy_matrix
     from .hover.sim import _attitude_spread
 
     if len(res.t) < 2:
         return 0.0
     late = res.t >= res.t[0] + 0.5 * (res.t[-1] - res.t[0])
-    up = np.array([_rpy_matrix(*np.radians(r))[:, 2] for r in res.rpy_deg[late]])
-    return float(_attitude_spread(up)["max_rocking_deg"] or 0.0)
+    return float(_attitude_spread(res.up[late])["max_rocking_deg"] or 0.0)
 
 
 def rollout_batch(jobs: list) -> list:
@@ -369,7 +367,7 @@ def _verify(backend, kind, cases, before, seen, seconds, top, effort_weight, say
     start_rock = [r.get("late_rocking_deg") for r in results[:n]]
     for j, k in enumerate(keys):
         rs = results[j * n:(j + 1) * n]
-        cost, generation = seen.get(k, (before["cost"], 0))
+        cost, generation = seen[k]  # (the starting gains too: the first generation's first candidate)
         rock = [r.get("late_rocking_deg") for r in rs]
         refused = None
         if j:

@@ -446,7 +446,9 @@ class HoverGains:
         grew an 8 Hz roll oscillation to 16.6 deg, and only rate gains within 56-64 1/s held it, which rocked
         other robots.  At 136 Hz it rocks by 2.8 deg, and no randomised robot by more than 4.2 deg (README,
         "Hover")."""
-        base = {"robot": {"rate_hz": 136.0, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
+        from .drive import CONTROL_RATE_HZ
+
+        base = {"robot": {"rate_hz": CONTROL_RATE_HZ, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
                           "position_hz": 0.580714, "position_damping": 1.631541, "position_integral_hz": 0.134327,
                           "altitude_hz": 1.005086}
                 }.get(variant, {})

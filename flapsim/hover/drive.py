@@ -19,12 +19,17 @@ import dataclasses
 from ..kinematics import motor_voltage
 from .wingbeat import CommandMixin
 
-__all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SUPPLY_V", "FREQUENCY_HZ", "waveform", "VoltageDrive"]
+__all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SUPPLY_V", "FREQUENCY_HZ", "CONTROL_RATE_HZ", "waveform",
+           "VoltageDrive"]
 
 #: The motors' supply limit, V (Flappy clips each motor's voltage to +-18 V).
 SUPPLY_V = 18.0
 #: The drive frequency, Hz: the robot's resonance (config entry 0, ``frequency``).
 FREQUENCY_HZ = 34.0
+#: The robot's controllers' update rate, Hz: four times a wingbeat (its voltage command takes effect when it is
+#: written; at twice a wingbeat the cascaded controller's attitude loop lost its margin on randomised robots, and
+#: the LQR passed fewer of them: README, "Hover").
+CONTROL_RATE_HZ = 4 * FREQUENCY_HZ
 #: Range of each input, in its unit: Flappy's action bounds (flappy/envs/fwmav/fwmav_sim_env.py).
 VOLTAGE_LIMITS = {
     "amplitude": (0.0, 18.0),  # V

@@ -509,7 +509,9 @@ class LQRWeights:
         its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 (the most these four inputs reach: README, randomised
         vehicles) and 3.4-4.6 cm.  The orbit's settling flight keeps its own weights
         (``orbit.SETTLE_LQR``, twice a wingbeat)."""
-        base = {"robot": {"rate_rad_s": 1.0, "rate_hz": 136.0}}.get(variant, {})
+        from .drive import CONTROL_RATE_HZ
+
+        base = {"robot": {"rate_rad_s": 1.0, "rate_hz": CONTROL_RATE_HZ}}.get(variant, {})
         return cls(**{**base, **overrides})
 
     def matrices(self, limits=None) -> tuple[np.ndarray, np.ndarray]:

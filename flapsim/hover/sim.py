@@ -157,6 +157,8 @@ class HoverResult:
     summary : dict
     beat_lift : ndarray
         Mean vertical aerodynamic force of both wings over each whole wingbeat of the free flight, N.
+    up : ndarray (n, 3)
+        The body's z axis in the world frame (unit vectors; one row per controller update).
     """
 
     t: np.ndarray
@@ -168,6 +170,7 @@ class HoverResult:
     summary: dict
     beat_lift: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     command_limits: dict = dataclasses.field(default_factory=dict)  # the command type's input ranges
+    up: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))  # body z axis, world (n, 3)
 
 
 def _progress_bar(frac: float, wall: float, width: int = 30) -> str:
@@ -401,7 +404,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     wall = time.perf_counter() - wall0
     t_arr, P, SP = np.array(rows_t), np.array(rows_p), np.array(rows_sp)
     # the angle between the body's z axis and the vertical, deg (as Hummingbird.tilt_deg)
-    rows_tilt = np.degrees(np.arccos(np.clip(np.array(rows_up).reshape(-1, 3)[:, 2], -1.0, 1.0)))
+    up = np.array(rows_up).reshape(-1, 3)
+    rows_tilt = np.degrees(np.arccos(np.clip(up[:, 2], -1.0, 1.0)))
     err = np.linalg.norm(P - SP, axis=1)
     after = t_arr >= sc.settle_after_s
     band = sc.settle_band_m
@@ -419,7 +423,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         # the body's own hover attitude over the window (its mean tilt from the vertical: a randomised robot's
         # mass and stops set it; no choice of the four inputs changes it, see the README), and the largest
         # tilt about that mean direction: how far the body rocks
-        **_attitude_spread(np.array(rows_up)[after] if np.any(after) else np.zeros((0, 3))),
+        **_attitude_spread(up[after] if np.any(after) else np.zeros((0, 3))),
         "settle_s": settle,
         "settle_band_m": band,
         "settle_after_s": sc.settle_after_s,
@@ -458,7 +462,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
             summary["open_loop_growth"] = _growth(t_arr[start:cut], np.array(rows_rpy)[start:cut], P[start:cut],
                                                   beat_hz=tr.command.frequency)
     res = HoverResult(t_arr, P, SP, np.array(rows_tilt), np.array(rows_cmd), np.array(rows_rpy), summary,
-                      beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS))
+                      beat_lift=np.array(beat_lift), command_limits=dict(type(tr.command).LIMITS),
+                      up=up)
     if recorder is not None:
         summary["rrd_files"] = [str(f) for f in recorder.paths]  # one, or a long run's segments (RerunRecorder)
         recorder.close(summary)
