@@ -32,6 +32,8 @@ from pathlib import Path
 __all__ = ["main", "measure"]
 
 STRIPS = (4, 8, 16, 32)
+#: Rounds per repetition of the native cases (each times a case over its steps / NATIVE_ROUNDS, in turn).
+NATIVE_ROUNDS = 10
 REMEMBERED = (1, 2, 5, 10, 20)
 
 
@@ -171,7 +173,11 @@ def _threads(steps: int, nsim: int, nthread: int) -> float:
 
 
 def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
-    """The robot on the native step against MuJoCo's own C loop, interleaved; medians (see report_native)."""
+    """The robot on the native step against MuJoCo's own C loop, interleaved; medians (see report_native).
+
+    Each repetition times every case over ``steps`` steps, in :data:`NATIVE_ROUNDS` rounds of a share each;
+    a ratio is the median over the repetitions of the case's time over the bare step's in the same
+    repetition."""
     import os
 
     say = progress or (lambda msg: None)
@@ -186,37 +192,62 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
     samples = {k: [] for k in kinds}
     thr = {1: [], 2: []}
     drive = []
+    # every repetition times the cases in turn over NATIVE_ROUNDS rounds of a share of its steps each, so that
+    # a case and the bare step it is divided by are timed within milliseconds of each other
+    rounds = 1 if quick else NATIVE_ROUNDS
     for rep in range(repeats):
         say(f"native: repetition {rep + 1}/{repeats}")
-        for k, v in cases.items():
-            n = max(20, steps // 6) if k == "python" else steps
-            samples[k].append((_time_python if k == "python" else _time_native)(v, n))
+        per_step = dict.fromkeys(kinds, 0.0)
+        for _ in range(rounds):
+            for k, v in cases.items():
+                n = max(20, steps // 6) if k == "python" else steps
+                per_step[k] += (_time_python if k == "python" else _time_native)(v, max(1, n // rounds)) / rounds
+        for k in kinds:
+            samples[k].append(per_step[k])
+        seconds = {nt: 0.0 for nt in thr}  # per vehicle-step
+        for _ in range(max(1, rounds // 2)):
+            for nt in thr:
+                seconds[nt] += 1.0 / _threads(max(20, steps // 4 // max(1, rounds // 2)), 4, nt)
         for nt in thr:
-            thr[nt].append(_threads(max(20, steps // 4), 4, nt))
+            thr[nt].append(max(1, rounds // 2) / seconds[nt])
         drive.append(_time_drive(steps))
     med = {k: statistics.median(v) for k, v in samples.items()}
     us = 1e6
     bare = med["bare"]
+    # each case against the bare step of its own repetition, timed just before it: the machine's speed changes
+    # by up to 2x over seconds (a shared machine), and a ratio of two medians can pair a fast bare with a slow
+    # case; the median of the paired ratios cannot
+    ratios = {k: [c / b for c, b in zip(samples[k], samples["bare"], strict=True)] for k in kinds if k != "bare"}
     out = {"model": "hummingbird robot (passive pitch, motor drive)", "repeats": repeats, "steps_per_case": steps,
-           "quick": quick, "bare_us_per_step": bare * us, "native_us_per_step": med["native"] * us,
-           "native_ratio": med["native"] / bare,
+           "quick": quick, "bare_us_per_step": bare * us,
+           "bare_us_per_step_range": [min(samples["bare"]) * us, max(samples["bare"]) * us],
+           "native_us_per_step": med["native"] * us,
+           "native_ratio": statistics.median(ratios["native"]),
+           "native_ratio_range": [min(ratios["native"]), max(ratios["native"])],
            "native_fixed_us_per_step": med["native_fixed"] * us,
-           "drive_us_per_step": statistics.median(drive) * us, "drive_share": statistics.median(drive) / bare,
-           "python_us_per_step": med["python"] * us, "python_ratio": med["python"] / bare,
-           "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": med["fluid"] / bare,
+           "drive_us_per_step": statistics.median(drive) * us,
+           "drive_share": statistics.median([dr / b for dr, b in zip(drive, samples["bare"], strict=True)]),
+           "python_us_per_step": med["python"] * us, "python_ratio": statistics.median(ratios["python"]),
+           "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": statistics.median(ratios["fluid"]),
            "threads": {str(nt): statistics.median(v) for nt, v in thr.items()},
-           "cores": os.cpu_count()}
-    out["thread_speedup_2"] = out["threads"]["2"] / out["threads"]["1"]
+           "thread_speedup_2": statistics.median([b / a for a, b in zip(thr[1], thr[2], strict=True)]),
+           "cores": os.cpu_count(),
+           # every repetition's figures, us per step, so that the medians and paired ratios can be checked
+           "samples_us_per_step": {k: [x * us for x in v] for k, v in samples.items()}}
     if not quick:
         say("native: flapsim hover (6 s, trim included, empty trim cache)")
-        out["hover"] = _hover_wall()
+        out["hover"] = _hover_wall(say)
     return out
 
 
-def _hover_wall() -> dict:
+def _hover_wall(say=lambda msg: None, cli_runs: int = 3) -> dict:
     """Wall time of the default 6 s ``flapsim hover`` from an empty trim cache (trim, linear model and orbit
-    computed) and again from a warm one."""
+    computed) and again from a warm one, in this process; then ``cli_runs`` times as a user runs it, the command
+    ``python -m flapsim hover`` in a new process on the warm cache (its interpreter, imports and the compiled
+    kernels' loading included)."""
     import os
+    import subprocess
+    import sys
 
     from . import scenario
     from .hover import sim
@@ -235,24 +266,33 @@ def _hover_wall() -> dict:
             sim._LINEAR.clear()  # the warm run reads them from the disk cache, as a new process would
             sim._ORBITS.clear()
             t0 = time.perf_counter()
-            sim.run(scenario.load("hover"))
+            r_warm = sim.run(scenario.load("hover"))
             warm = time.perf_counter() - t0
+            cli = []
+            for k in range(cli_runs):
+                say(f"native: the command flapsim hover, run {k + 1}/{cli_runs}")
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "flapsim", "hover"], check=True, capture_output=True,
+                               env={**os.environ, "FLAPSIM_CACHE_DIR": tmp})
+                cli.append(time.perf_counter() - t0)
         finally:
             if old is None:
                 os.environ.pop("FLAPSIM_CACHE_DIR", None)
             else:
                 os.environ["FLAPSIM_CACHE_DIR"] = old
     return {"sim_s": r.summary["sim_s"], "wall_s_trim_computed": cold, "wall_s_trim_cached": warm,
-            "flight_wall_s": r.summary["wall_s"]}
+            "flight_wall_s": r_warm.summary["wall_s"], "command_wall_s": statistics.median(cli) if cli else None,
+            "command_wall_s_runs": cli}
 
 
 def report_native(r: dict) -> str:
     lines = [
         f"native step: {r['model']}, medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps"
-        + (" (QUICK MODE)" if r["quick"] else ""),
-        f"  bare: mj_step(m, d, nstep) in MuJoCo's C loop, fixed controls: {r['bare_us_per_step']:8.1f} us/step",
+        + (" (QUICK MODE)" if r["quick"] else "") + "; ratios: the median of each repetition's case over its bare",
+        f"  bare: mj_step(m, d, nstep) in MuJoCo's C loop, fixed controls: {r['bare_us_per_step']:8.1f} us/step   "
+        f"({r['bare_us_per_step_range'][0]:.1f}-{r['bare_us_per_step_range'][1]:.1f} over the repetitions)",
         f"  full model + drive, native step:                 {r['native_us_per_step']:8.1f} us/step   "
-        f"x{r['native_ratio']:.2f} bare",
+        f"x{r['native_ratio']:.2f} bare (x{r['native_ratio_range'][0]:.2f}-{r['native_ratio_range'][1]:.2f})",
         f"    the same with the drive off (fixed voltage):   {r['native_fixed_us_per_step']:8.1f} us/step   (the "
         "wings then barely move: this is not the drive's share alone)",
         f"    the drive alone (both motors' waveform, compiled loop): {r['drive_us_per_step']:8.3f} us/step   "
@@ -266,8 +306,12 @@ def report_native(r: dict) -> str:
     ]
     if "hover" in r:
         h = r["hover"]
-        lines.append(f"  flapsim hover ({h['sim_s']:.0f} s): {h['wall_s_trim_computed']:.1f} s wall with the trim "
-                     f"computed, {h['wall_s_trim_cached']:.1f} s with it cached (flight loop {h['flight_wall_s']:.1f} s)")
+        lines.append(f"  flapsim hover ({h['sim_s']:.0f} s), in this process: {h['wall_s_trim_computed']:.1f} s wall "
+                     f"with the trim computed, {h['wall_s_trim_cached']:.1f} s with it cached (of which the flight "
+                     f"{h['flight_wall_s']:.1f} s)")
+        if h.get("command_wall_s") is not None:
+            lines.append(f"  the command flapsim hover, cache warm, a new process each: {h['command_wall_s']:.2f} s "
+                         f"(median of {', '.join(f'{w:.2f}' for w in h['command_wall_s_runs'])})")
     return "\n".join(lines)
 
 

@@ -2,6 +2,7 @@
 
 import json
 import math
+import statistics
 import subprocess
 import sys
 
@@ -27,6 +28,11 @@ def test_bench_quick_mode_runs_and_reports_every_figure():
                 "fluid_us_per_step", "native_ratio", "python_ratio", "fluid_ratio", "thread_speedup_2",
                 "drive_us_per_step", "drive_share"):
         assert key in nat and math.isfinite(nat[key]) and nat[key] > 0, key
-    assert nat["native_ratio"] == pytest.approx(nat["native_us_per_step"] / nat["bare_us_per_step"], rel=1e-12)
+    # the ratios are the medians of each repetition's case over the bare step timed just before it
+    per = nat["samples_us_per_step"]
+    for case in ("native", "python", "fluid"):
+        paired = statistics.median(c / b for c, b in zip(per[case], per["bare"], strict=True))
+        assert nat[f"{case}_ratio"] == pytest.approx(paired, rel=1e-12), case
+    assert nat["native_ratio_range"][0] <= nat["native_ratio"] <= nat["native_ratio_range"][1]
     assert nat["drive_share"] == pytest.approx(nat["drive_us_per_step"] / nat["bare_us_per_step"], rel=1e-12)
     assert set(nat["threads"]) == {"1", "2"}
