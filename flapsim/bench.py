@@ -1,7 +1,11 @@
 """``flapsim bench``: what the aerodynamics cost next to MuJoCo's own step, measured side by side.
 
-On the hummingbird model at its default timestep (0.1 ms) and strip count (16
-per wing), with the same wingbeat pattern and servo drive in every case:
+First part (:func:`measure_native`): the robot, the default vehicle, on the native step, every case
+``mj_step(m, d, nstep)`` in MuJoCo's own C loop against the bare step (no aerodynamics, fixed voltages) timed
+in the same repetition; threads; and the wall time of ``flapsim hover``.
+
+Second part (:func:`measure`): the idealised actuated vehicle, whose wingbeat pattern and servos run in
+Python, at 0.1 ms and 16 strips per wing, with the same Python drive in every case:
 
 * **A** ``bare``: MuJoCo stepping the vehicle, no aerodynamics;
 * **B** ``aero``: the same with flapsim's full indicial-Polhamus model, every
@@ -154,22 +158,37 @@ def _time_drive(steps: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
-def _threads(steps: int, nsim: int, nthread: int) -> float:
-    """Vehicle-steps per second of ``nsim`` native robots of one model, in ``nthread`` threads."""
-    import concurrent.futures
+class _Threads:
+    """``nsim`` native robots of one model and a started pool of threads for each thread count: ``rate(nt,
+    steps)`` is vehicle-steps per second of all of them flying ``steps`` steps in ``nt`` threads (the pools
+    and the robots' MjData made once, so that only the stepping is timed)."""
 
-    import mujoco
+    def __init__(self, nsim: int, counts):
+        import concurrent.futures
 
-    v = _robot("native")
-    datas = []
-    for _ in range(nsim):
-        d = mujoco.MjData(v.model)
-        mujoco.mj_copyData(d, v.model, v.data)
-        datas.append(d)
-    with concurrent.futures.ThreadPoolExecutor(nthread) as pool:
+        import mujoco
+
+        v = _robot("native")
+        self.model = v.model
+        self.datas = []
+        for _ in range(nsim):
+            d = mujoco.MjData(v.model)
+            mujoco.mj_copyData(d, v.model, v.data)
+            self.datas.append(d)
+        self.pools = {nt: concurrent.futures.ThreadPoolExecutor(nt) for nt in counts}
+        for nt in counts:
+            self.rate(nt, 2)  # (the threads started)
+
+    def rate(self, nthread: int, steps: int) -> float:
+        import mujoco
+
         t0 = time.perf_counter()
-        list(pool.map(lambda d: mujoco.mj_step(v.model, d, nstep=steps), datas))
-        return nsim * steps / (time.perf_counter() - t0)
+        list(self.pools[nthread].map(lambda d: mujoco.mj_step(self.model, d, nstep=steps), self.datas))
+        return len(self.datas) * steps / (time.perf_counter() - t0)
+
+    def close(self) -> None:
+        for pool in self.pools.values():
+            pool.shutdown()
 
 
 def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
@@ -191,6 +210,8 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
         (_time_python if k == "python" else _time_native)(v, warm)
     samples = {k: [] for k in kinds}
     thr = {1: [], 2: []}
+    threads = _Threads(4, thr)
+    threads.rate(1, warm)  # (the four robots past the warm-up too)
     drive = []
     # every repetition times the cases in turn over NATIVE_ROUNDS rounds of a share of its steps each, so that
     # a case and the bare step it is divided by are timed within milliseconds of each other
@@ -205,12 +226,13 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
         for k in kinds:
             samples[k].append(per_step[k])
         seconds = {nt: 0.0 for nt in thr}  # per vehicle-step
-        for _ in range(max(1, rounds // 2)):
+        for _ in range(rounds):
             for nt in thr:
-                seconds[nt] += 1.0 / _threads(max(20, steps // 4 // max(1, rounds // 2)), 4, nt)
+                seconds[nt] += 1.0 / threads.rate(nt, max(20, steps // 4))
         for nt in thr:
-            thr[nt].append(max(1, rounds // 2) / seconds[nt])
+            thr[nt].append(rounds / seconds[nt])
         drive.append(_time_drive(steps))
+    threads.close()
     med = {k: statistics.median(v) for k, v in samples.items()}
     us = 1e6
     bare = med["bare"]
