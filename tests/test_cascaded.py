@@ -129,3 +129,26 @@ def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_see
     # round-off on either side)
     assert fast["max_rocking_deg"] < 4.5 and slow["max_rocking_deg"] > 6.0, (fast["max_rocking_deg"],
                                                                             slow["max_rocking_deg"])
+
+
+def test_the_robots_cascaded_integral_holds_a_steady_headwind():
+    """The gust scenario's steady 0.3 m/s headwind alone, 4 s: it pushes the nominal robot past 4 cm before the
+    position integral catches up.  With the default band (0.04 m) the integral then stops, and the robot stays
+    some 8 cm downwind; with the robot's (0.10 m) it keeps integrating and brings the robot back."""
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+    from flapsim.hover.control import HoverGains
+
+    assert HoverGains.for_variant("robot").integral_band_m == 0.10 and HoverGains().integral_band_m == 0.04
+    base = dataclasses.replace(scenario_mod.load("gust"), controller_kind="cascaded", wind_gust=(0.0, 0.0, 0.0),
+                               gust_duration_s=0.0, seconds=4.0)
+
+    def final_error(**gains):
+        r = sim.run(dataclasses.replace(base, gains=gains))
+        return float(np.linalg.norm(np.asarray(r.position)[-1] - np.asarray(r.setpoint)[-1]))
+
+    robot, narrow = final_error(), final_error(integral_band_m=0.04)
+    assert narrow > 0.06, narrow  # locked out: the headwind's offset stays (measured 8.0 cm)
+    assert robot < 0.02, robot  # integrated away (measured 0.6 cm)

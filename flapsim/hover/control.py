@@ -445,12 +445,19 @@ class HoverGains:
         one-wingbeat mean, the motion capture's latency, the drive's response) on top: randomised seed 0
         grew an 8 Hz roll oscillation to 16.6 deg, and only rate gains within 56-64 1/s held it, which rocked
         other robots.  At 136 Hz it rocks by 2.8 deg, and no randomised robot by more than 4.2 deg (README,
-        "Hover")."""
+        "Hover").
+
+        The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  In the
+        ``gust`` scenario's steady 0.3 m/s headwind the nominal robot drifts past 4 cm before its slow integral
+        catches up; with a 0.04 m band the integral then stops for good, and the robot hovered 8.0 cm downwind
+        after 4 s (5 of 10 randomised robots' gusts went past 10 cm on top of that offset).  With 0.10 m it is
+        back within 0.6 cm by 4 s, and every randomised robot's gust stays within 5.6-8.6 cm
+        (``tests/test_cascaded.py``).  Transients past 0.10 m still do not wind the integral up."""
         from .drive import CONTROL_RATE_HZ
 
         base = {"robot": {"rate_hz": CONTROL_RATE_HZ, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
                           "position_hz": 0.580714, "position_damping": 1.631541, "position_integral_hz": 0.134327,
-                          "altitude_hz": 1.005086}
+                          "altitude_hz": 1.005086, "integral_band_m": 0.10}
                 }.get(variant, {})
         return cls(**{**base, **overrides})
 
