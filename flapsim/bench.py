@@ -158,6 +158,13 @@ def _time_drive(steps: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def paired_median(cases, bare) -> float:
+    """The median over repetitions of ``cases[i] / bare[i]``: each case against the bare step of its own
+    repetition.  On a shared machine whose speed drifts between repetitions this is steadier than
+    ``median(cases) / median(bare)``, which can divide a slow repetition's case by a fast one's bare step."""
+    return statistics.median(c / b for c, b in zip(cases, bare, strict=True))
+
+
 class _Threads:
     """``nsim`` native robots of one model and a started pool of threads for each thread count: ``rate(nt,
     steps)`` is vehicle-steps per second of all of them flying ``steps`` steps in ``nt`` threads (the pools
@@ -191,17 +198,43 @@ class _Threads:
             pool.shutdown()
 
 
+def _native_repetitions(cases, samples, threads, thr, drive, repeats, rounds, steps, say) -> None:
+    """The timed repetitions of :func:`measure_native`, appended to ``samples``, ``thr`` and ``drive``.
+
+    Every repetition times the cases in turn over ``rounds`` rounds of a share of their steps each, so that a
+    case and the bare step it is divided by are timed within milliseconds of each other; then the threads, in
+    rounds too; then the drive alone."""
+    for rep in range(repeats):
+        say(f"native: repetition {rep + 1}/{repeats}")
+        per_step = dict.fromkeys(cases, 0.0)
+        for _ in range(rounds):
+            for k, v in cases.items():
+                n = max(20, steps // 6) if k == "python" else steps
+                per_step[k] += (_time_python if k == "python" else _time_native)(v, max(1, n // rounds)) / rounds
+        for k in cases:
+            samples[k].append(per_step[k])
+        seconds = dict.fromkeys(thr, 0.0)  # per vehicle-step
+        for _ in range(rounds):
+            for nt in thr:
+                seconds[nt] += 1.0 / threads.rate(nt, max(20, steps // 4))
+        for nt in thr:
+            thr[nt].append(rounds / seconds[nt])
+        drive.append(_time_drive(steps))
+
+
 def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progress=None) -> dict:
     """The robot on the native step against MuJoCo's own C loop, interleaved; medians (see report_native).
 
-    Each repetition times every case over ``steps`` steps, in :data:`NATIVE_ROUNDS` rounds of a share each;
-    a ratio is the median over the repetitions of the case's time over the bare step's in the same
-    repetition."""
+    Each repetition times every case over ``steps`` steps (the Python step over ``steps // 6``), in
+    :data:`NATIVE_ROUNDS` rounds of a share each; a ratio is :func:`paired_median`: the median over the
+    repetitions of the case's time over the bare step's in the same repetition.  ``quick``: two repetitions
+    of two rounds of 60 steps, which only checks that it runs."""
     import os
 
     say = progress or (lambda msg: None)
     if quick:
-        repeats, steps = 1, 60
+        repeats, steps = 2, 60
+    rounds = 2 if quick else NATIVE_ROUNDS
     kinds = ("bare", "native", "native_fixed", "python", "fluid")
     cases = {k: _robot(k) for k in kinds}
     warm = 4 * 147 if quick else 12 * 147  # strokes, so that the wake holds its remembered filaments
@@ -210,52 +243,36 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
         (_time_python if k == "python" else _time_native)(v, warm)
     samples = {k: [] for k in kinds}
     thr = {1: [], 2: []}
-    threads = _Threads(4, thr)
-    threads.rate(1, warm)  # (the four robots past the warm-up too)
     drive = []
-    # every repetition times the cases in turn over NATIVE_ROUNDS rounds of a share of its steps each, so that
-    # a case and the bare step it is divided by are timed within milliseconds of each other
-    rounds = 1 if quick else NATIVE_ROUNDS
-    for rep in range(repeats):
-        say(f"native: repetition {rep + 1}/{repeats}")
-        per_step = dict.fromkeys(kinds, 0.0)
-        for _ in range(rounds):
-            for k, v in cases.items():
-                n = max(20, steps // 6) if k == "python" else steps
-                per_step[k] += (_time_python if k == "python" else _time_native)(v, max(1, n // rounds)) / rounds
-        for k in kinds:
-            samples[k].append(per_step[k])
-        seconds = {nt: 0.0 for nt in thr}  # per vehicle-step
-        for _ in range(rounds):
-            for nt in thr:
-                seconds[nt] += 1.0 / threads.rate(nt, max(20, steps // 4))
-        for nt in thr:
-            thr[nt].append(rounds / seconds[nt])
-        drive.append(_time_drive(steps))
-    threads.close()
+    threads = _Threads(4, thr)
+    try:
+        threads.rate(1, warm)  # (the four robots past the warm-up too)
+        _native_repetitions(cases, samples, threads, thr, drive, repeats, rounds, steps, say)
+    finally:
+        threads.close()
     med = {k: statistics.median(v) for k, v in samples.items()}
     us = 1e6
     bare = med["bare"]
-    # each case against the bare step of its own repetition, timed just before it: the machine's speed changes
-    # by up to 2x over seconds (a shared machine), and a ratio of two medians can pair a fast bare with a slow
-    # case; the median of the paired ratios cannot
     ratios = {k: [c / b for c, b in zip(samples[k], samples["bare"], strict=True)] for k in kinds if k != "bare"}
-    out = {"model": "hummingbird robot (passive pitch, motor drive)", "repeats": repeats, "steps_per_case": steps,
-           "quick": quick, "bare_us_per_step": bare * us,
+    out = {"model": "hummingbird robot (passive pitch, motor drive)", "repeats": repeats, "rounds": rounds,
+           "steps_per_case": steps, "quick": quick, "bare_us_per_step": bare * us,
            "bare_us_per_step_range": [min(samples["bare"]) * us, max(samples["bare"]) * us],
            "native_us_per_step": med["native"] * us,
-           "native_ratio": statistics.median(ratios["native"]),
+           "native_ratio": paired_median(samples["native"], samples["bare"]),
            "native_ratio_range": [min(ratios["native"]), max(ratios["native"])],
            "native_fixed_us_per_step": med["native_fixed"] * us,
            "drive_us_per_step": statistics.median(drive) * us,
-           "drive_share": statistics.median([dr / b for dr, b in zip(drive, samples["bare"], strict=True)]),
-           "python_us_per_step": med["python"] * us, "python_ratio": statistics.median(ratios["python"]),
-           "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": statistics.median(ratios["fluid"]),
+           "drive_share": paired_median(drive, samples["bare"]),
+           "python_us_per_step": med["python"] * us, "python_ratio": paired_median(samples["python"], samples["bare"]),
+           "fluid_us_per_step": med["fluid"] * us, "fluid_ratio": paired_median(samples["fluid"], samples["bare"]),
            "threads": {str(nt): statistics.median(v) for nt, v in thr.items()},
-           "thread_speedup_2": statistics.median([b / a for a, b in zip(thr[1], thr[2], strict=True)]),
+           "thread_speedup_2": paired_median(thr[2], thr[1]),
            "cores": os.cpu_count(),
-           # every repetition's figures, us per step, so that the medians and paired ratios can be checked
-           "samples_us_per_step": {k: [x * us for x in v] for k, v in samples.items()}}
+           # every repetition's figures, so that the medians and paired ratios can be checked: us per step
+           # (the drive's too), and vehicle-steps per second of the thread cases
+           "samples_us_per_step": {**{k: [x * us for x in v] for k, v in samples.items()},
+                                   "drive": [x * us for x in drive]},
+           "samples_threads": {str(nt): list(v) for nt, v in thr.items()}}
     if not quick:
         say("native: flapsim hover (6 s, trim included, empty trim cache)")
         out["hover"] = _hover_wall(say)
@@ -294,8 +311,11 @@ def _hover_wall(say=lambda msg: None, cli_runs: int = 3) -> dict:
             for k in range(cli_runs):
                 say(f"native: the command flapsim hover, run {k + 1}/{cli_runs}")
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "flapsim", "hover"], check=True, capture_output=True,
-                               env={**os.environ, "FLAPSIM_CACHE_DIR": tmp})
+                done = subprocess.run([sys.executable, "-m", "flapsim", "hover"], capture_output=True, text=True,
+                                      timeout=600)
+                if done.returncode:
+                    tail = "\n".join(done.stderr.strip().splitlines()[-5:])
+                    raise RuntimeError(f"the timed 'flapsim hover' failed (exit {done.returncode}):\n{tail}")
                 cli.append(time.perf_counter() - t0)
         finally:
             if old is None:
@@ -310,7 +330,8 @@ def _hover_wall(say=lambda msg: None, cli_runs: int = 3) -> dict:
 def report_native(r: dict) -> str:
     lines = [
         f"native step: {r['model']}, medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps"
-        + (" (QUICK MODE)" if r["quick"] else "") + "; ratios: the median of each repetition's case over its bare",
+        f" in {r['rounds']} rounds" + (" (QUICK MODE)" if r["quick"] else "")
+        + "; ratios: the median of each repetition's case over its bare",
         f"  bare: mj_step(m, d, nstep) in MuJoCo's C loop, fixed controls: {r['bare_us_per_step']:8.1f} us/step   "
         f"({r['bare_us_per_step_range'][0]:.1f}-{r['bare_us_per_step_range'][1]:.1f} over the repetitions)",
         f"  full model + drive, native step:                 {r['native_us_per_step']:8.1f} us/step   "
@@ -391,10 +412,11 @@ def measure(repeats: int = 9, steps: int = 2000, *, quick: bool = False, progres
         "aero_us_per_step": med["aero"] * us,
         "fluid_us_per_step": med["fluid"] * us,
         "aero_reference_us_per_step": med["aero_reference"] * us,
-        "ratio": med["aero"] / med["bare"],
-        "fluid_ratio": med["fluid"] / med["bare"],
-        "reference_ratio": med["aero_reference"] / med["bare"],
+        "ratio": paired_median(samples["aero"], samples["bare"]),
+        "fluid_ratio": paired_median(samples["fluid"], samples["bare"]),
+        "reference_ratio": paired_median(samples["aero_reference"], samples["bare"]),
         "realtime_factor": h / med["aero"],
+        "samples_us_per_step": {k: [x * us for x in samples[k]] for k in ("bare", "aero", "fluid", "aero_reference")},
         "aero_us_per_step_by_strips": by_strips,
         "aero_us_per_step_by_remembered_strokes": by_remembered,
         "parallel": {"processes": 2, "one_us_per_step": one * us, "two_us_per_step": two * us,
@@ -409,8 +431,8 @@ def report(r: dict) -> str:
     lines = [
         f"flapsim bench: {r['model']}, timestep {r['timestep_s'] * 1e3:g} ms, {r['strips_per_wing']} strips per wing, "
         f"{r['remembered_strokes']} remembered strokes",
-        f"medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps"
-        + (" (QUICK MODE: checks that it runs, the figures mean nothing)" if r["quick"] else ""),
+        f"medians of {r['repeats']} interleaved repetitions of {r['steps_per_case']} steps; ratios: the median of each "
+        "repetition's case over its A" + (" (QUICK MODE: checks that it runs, the figures mean nothing)" if r["quick"] else ""),
         f"  A  bare MuJoCo (drive + mj_step):          {r['bare_us_per_step']:8.1f} us/step",
         f"  B  + flapsim, full model (compiled):       {r['aero_us_per_step']:8.1f} us/step   B/A {r['ratio']:.2f}"
         f"   real time x{r['realtime_factor']:.2f}",

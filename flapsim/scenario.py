@@ -14,8 +14,8 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
                                   # wake fills); the robot starts on its orbit (flapsim.hover.orbit) instead
     randomize_vehicle = false     # the robot only: draw this vehicle from the build-to-build spread, by seed
     controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
-                                  # (default): lqr on the robot behind its own sensors (the cascaded controller
-                                  # rocks there), cascaded otherwise
+                                  # (default): lqr on the robot behind its own sensors (it holds 7 of 10
+                                  # randomised robots as written, the cascaded controller 4), cascaded otherwise
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -29,6 +29,8 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     [controller]                  # HoverGains: loop natural frequencies (Hz) and damping ratios
     rate_hz = 136.0               # Hz (the robot's default, four updates a wingbeat; 68.0 on the idealised variants)
     attitude_hz = 5.0
+    integral_band_m = 0.10        # m: each axis's position error is integrated only while under this (the
+                                  # robot's default; 0.04 on the idealised variants)
 
     [lqr]                         # LQRWeights (Bryson's rule): acceptable deviations, SI units
     rate_hz = 136.0               # Hz (the robot's default; 68.0 on the idealised variants)
@@ -177,8 +179,9 @@ class Scenario:
 
     @property
     def controller(self) -> str:
-        """The controller that flies: ``controller_kind``, with "auto" resolved (lqr on the robot, whose
-        cascaded controller rocks behind the robot's sensors; cascaded on the idealised variants)."""
+        """The controller that flies: ``controller_kind``, with "auto" resolved (lqr on the robot, where it holds
+        more randomised robots than the cascaded controller as written, 7 of 10 against 4; cascaded on the
+        idealised variants)."""
         if self.controller_kind != "auto":
             return self.controller_kind
         return "lqr" if self.variant == "robot" and self.sensor_kind == "robot" else "cascaded"

@@ -1,5 +1,6 @@
-"""The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation); last, the
-derivatives sim.make_controller gives it (the nominal robot's trim)."""
+"""The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation); then the
+derivatives sim.make_controller gives it (the nominal robot's trim); last, flights of the robot: its
+controller's rate and its position integral's band."""
 
 import math
 
@@ -145,10 +146,11 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
     base = dataclasses.replace(scenario_mod.load("gust"), controller_kind="cascaded", wind_gust=(0.0, 0.0, 0.0),
                                gust_duration_s=0.0, seconds=4.0)
 
-    def final_error(**gains):
+    def late_error(**gains):  # the mean distance from the setpoint over the last 0.5 s, m
         r = sim.run(dataclasses.replace(base, gains=gains))
-        return float(np.linalg.norm(np.asarray(r.position)[-1] - np.asarray(r.setpoint)[-1]))
+        late = np.asarray(r.t) >= 3.5
+        return float(np.mean(np.linalg.norm(np.asarray(r.position)[late] - np.asarray(r.setpoint)[late], axis=1)))
 
-    robot, narrow = final_error(), final_error(integral_band_m=0.04)
-    assert narrow > 0.06, narrow  # locked out: the headwind's offset stays (measured 8.0 cm)
-    assert robot < 0.02, robot  # integrated away (measured 0.6 cm)
+    robot, narrow = late_error(), late_error(integral_band_m=0.04)
+    assert narrow > 0.06, narrow  # locked out: the headwind's offset stays (measured 8.1 cm)
+    assert robot < 0.02, robot  # integrated away (measured 1.0 cm)

@@ -399,7 +399,8 @@ class HoverGains:
     max_vertical_accel : float
         Largest commanded vertical acceleration, m/s^2.
     integral_band_m : float
-        The position error is integrated only while it is smaller than this, m (anti-windup).
+        Each axis's position error (the altitude's too) is integrated only while it is smaller than this, m
+        (anti-windup; default 0.04, the robot's 0.10: :meth:`for_variant`).
     reference_hz : float
         Setpoint changes pass through a critically damped second-order reference model of this
         natural frequency, whose position, velocity and acceleration the position loop follows, Hz;
@@ -447,12 +448,13 @@ class HoverGains:
         other robots.  At 136 Hz it rocks by 2.8 deg, and no randomised robot by more than 4.2 deg (README,
         "Hover").
 
-        The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  In the
-        ``gust`` scenario's steady 0.3 m/s headwind the nominal robot drifts past 4 cm before its slow integral
-        catches up; with a 0.04 m band the integral then stops for good, and the robot hovered 8.0 cm downwind
-        after 4 s (5 of 10 randomised robots' gusts went past 10 cm on top of that offset).  With 0.10 m it is
-        back within 0.6 cm by 4 s, and every randomised robot's gust stays within 5.6-8.6 cm
-        (``tests/test_cascaded.py``).  Transients past 0.10 m still do not wind the integral up."""
+        The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  The
+        ``gust`` scenario's steady 0.3 m/s headwind pushes the nominal robot past 4 cm before its slow integral
+        catches up; with a 0.04 m band the integral then stops for good.  Flown in that headwind alone for 4 s,
+        the robot ends 8.0 cm downwind with the 0.04 m band and within 0.6 cm with 0.10 m
+        (``tests/test_cascaded.py``).  With the 0.04 m band the ``gust`` scenario took 5 of 10 randomised
+        robots past 10 cm; with 0.10 m every one stays within 5.6-8.6 cm (README, "Hover").  Transients past
+        0.10 m still do not wind the integral up."""
         from .drive import CONTROL_RATE_HZ
 
         base = {"robot": {"rate_hz": CONTROL_RATE_HZ, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
