@@ -57,7 +57,7 @@ class VoltageCommand(CommandMixin):
         unknown = set(values) - set(VOLTAGE_LIMITS)
         if unknown:
             raise ValueError(f"unknown voltage input(s) {sorted(unknown)}; known: {list(VOLTAGE_LIMITS)}")
-        vals = {**dataclasses.asdict(VoltageCommand()), **values}
+        vals = {**_VOLTAGE_DEFAULTS, **values}
         return VoltageCommand(**{n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in VOLTAGE_LIMITS.items()})
 
     LIMITS = VOLTAGE_LIMITS
@@ -74,6 +74,10 @@ class VoltageCommand(CommandMixin):
         """The drive frequency, Hz (fixed: the robot's resonance)."""
         return FREQUENCY_HZ
 
+
+
+#: The default command's inputs by name (the inputs ``saturated`` is not given).
+_VOLTAGE_DEFAULTS = VoltageCommand().values()
 
 
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:

@@ -265,6 +265,11 @@ class Hummingbird:
         limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in kinds]
         self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
+        # (as Python floats too: joint_limit_margin runs at nearly every stretch of a flight, and numpy's
+        # reductions of two-element arrays cost more than the stretch's other bookkeeping)
+        self._limit_lo, self._limit_hi = self._limit_rng[:, 0].tolist(), self._limit_rng[:, 1].tolist()
+        self._sensor_slices = tuple(slice(a, a + n) for a, n in (self._sensor[name] for name in
+                                                                   ("position", "orientation", "gyro", "accelerometer")))
 
     @staticmethod
     def _choose_engine(engine, variant, aerodynamics, backend, wind) -> str:
@@ -408,13 +413,9 @@ class Hummingbird:
             mujoco.mj_step(self.model, self.data)
 
     def measure(self) -> Measurement:
-        d, s = self.data, self._sensor
-
-        def read(name):
-            adr, dim = s[name]
-            return d.sensordata[adr: adr + dim].copy()
-
-        return Measurement(float(d.time), read("position"), read("orientation"), read("gyro"), read("accelerometer"))
+        sd = self.data.sensordata
+        p, o, g, a = self._sensor_slices
+        return Measurement(float(self.data.time), sd[p].copy(), sd[o].copy(), sd[g].copy(), sd[a].copy())
 
     # -- derived -------------------------------------------------------------------
     def com(self) -> np.ndarray:
@@ -428,5 +429,6 @@ class Hummingbird:
     def joint_limit_margin(self) -> float:
         """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
         (negative: beyond)."""
-        q = self.data.qpos[self._limit_adr]
-        return float(min(np.min(q - self._limit_rng[:, 0]), np.min(self._limit_rng[:, 1] - q)))
+        q = self.data.qpos[self._limit_adr].tolist()
+        return min(min(x - lo for x, lo in zip(q, self._limit_lo, strict=True)),
+                   min(hi - x for x, hi in zip(q, self._limit_hi, strict=True)))

@@ -68,9 +68,14 @@ class CommandMixin:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{what} {name} must lie in [{lo}, {hi}], got {v!r}")
 
+    def values(self) -> dict:
+        """The inputs by name (what ``dataclasses.asdict`` gives, without its deep copy: a controller's output
+        stage builds one a controller update)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
     def changed(self, **deltas):
         """This command with ``deltas`` added to its inputs, saturated (a controller's output stage)."""
-        vals = dataclasses.asdict(self)
+        vals = self.values()
         for name, d in deltas.items():
             vals[name] = vals[name] + float(d)
         return type(self).saturated(**vals)
@@ -111,7 +116,7 @@ class WingbeatCommand(CommandMixin):
         unknown = set(values) - set(LIMITS)
         if unknown:
             raise ValueError(f"unknown wingbeat input(s) {sorted(unknown)}; known: {list(LIMITS)}")
-        vals = {**dataclasses.asdict(WingbeatCommand()), **values}
+        vals = {**_WINGBEAT_DEFAULTS, **values}
         vals = {n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in LIMITS.items()}
         excess = vals["amplitude"] + abs(vals["differential"]) / 2 + abs(vals["bias"]) - 1.63
         if excess > 0:
@@ -209,3 +214,7 @@ class ModulatedWingbeat:
     def phase(self) -> float:
         """Wingbeats since the start (cycles)."""
         return self._phase
+
+
+#: The default command's inputs by name (the inputs ``saturated`` is not given).
+_WINGBEAT_DEFAULTS = WingbeatCommand().values()
