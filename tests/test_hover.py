@@ -140,6 +140,23 @@ def test_symmetric_flapping_gives_no_roll_or_yaw_moment():
     assert abs(M[3]) > 100 * pitch_scale * 1e-3
 
 
+@pytest.mark.parametrize("variant", ["robot", "actuated"])
+def test_joint_limit_margin_matches_a_numpy_reference_and_keeps_a_nan(variant):
+    """The flight loop's float-only margin against the plain numpy formula, on joints moved to random angles
+    (some beyond their limits); a NaN angle (a diverged state) gives NaN, not a margin from the other joints."""
+    hb = Hummingbird(variant)
+    rng = np.random.default_rng(4)
+    lo, hi = hb._limit_rng[:, 0], hb._limit_rng[:, 1]
+    for _ in range(20):
+        q = rng.uniform(lo - 0.2, hi + 0.2)
+        hb.data.qpos[hb._limit_adr] = q
+        assert hb.joint_limit_margin() == pytest.approx(float(np.min(np.minimum(q - lo, hi - q))), abs=1e-15)
+    for k in range(len(hb._limit_adr)):
+        hb.data.qpos[hb._limit_adr] = 0.5 * (lo + hi)
+        hb.data.qpos[hb._limit_adr[k]] = np.nan
+        assert math.isnan(hb.joint_limit_margin())
+
+
 # -- hover scenarios --------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def flown():

@@ -15,6 +15,7 @@ pitch are not commanded: they come out of the motor, spring and wing dynamics.
 from __future__ import annotations
 
 import dataclasses
+import types
 
 from ..kinematics import motor_voltage
 from .wingbeat import CommandMixin
@@ -77,7 +78,7 @@ class VoltageCommand(CommandMixin):
 
 
 #: The default command's inputs by name (the inputs ``saturated`` is not given).
-_VOLTAGE_DEFAULTS = VoltageCommand().values()
+_VOLTAGE_DEFAULTS = types.MappingProxyType(VoltageCommand().values())  # read-only: shared by every call
 
 
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:

@@ -428,7 +428,9 @@ class Hummingbird:
 
     def joint_limit_margin(self) -> float:
         """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
-        (negative: beyond)."""
+        (negative: beyond; NaN when a joint angle is NaN, as numpy's min would give)."""
         q = self.data.qpos[self._limit_adr].tolist()
+        if any(x != x for x in q):  # NaN: Python's min would skip it depending on the order
+            return float("nan")
         return min(min(x - lo for x, lo in zip(q, self._limit_lo, strict=True)),
                    min(hi - x for x, hi in zip(q, self._limit_hi, strict=True)))

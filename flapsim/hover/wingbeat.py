@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 
 __all__ = ["WingbeatCommand", "LIMITS", "ModulatedWingbeat", "update_schedule"]
 
@@ -217,4 +218,4 @@ class ModulatedWingbeat:
 
 
 #: The default command's inputs by name (the inputs ``saturated`` is not given).
-_WINGBEAT_DEFAULTS = WingbeatCommand().values()
+_WINGBEAT_DEFAULTS = types.MappingProxyType(WingbeatCommand().values())  # read-only: shared by every call
