@@ -126,7 +126,7 @@ def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_see
     fast = sim.run(sc).summary
     slow = sim.run(dataclasses.replace(sc, gains={"rate_hz": 68.0})).summary
     assert fast["controller_updates_per_wingbeat"] == 4 and slow["controller_updates_per_wingbeat"] == 2
-    # (measured: 2.7 deg at 136 Hz, 8.6 deg at 68 Hz, from 1 s to 3.5 s; the limits sit between, with room for
+    # (measured: 2.1 deg at 136 Hz, 11.8 deg at 68 Hz, from 1 s to 3.5 s; the limits sit between, with room for
     # round-off on either side)
     assert fast["max_rocking_deg"] < 4.5 and slow["max_rocking_deg"] > 6.0, (fast["max_rocking_deg"],
                                                                             slow["max_rocking_deg"])
@@ -152,5 +152,27 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
         return float(np.mean(np.linalg.norm(np.asarray(r.position)[late] - np.asarray(r.setpoint)[late], axis=1)))
 
     robot, narrow = late_error(), late_error(integral_band_m=0.04)
-    assert narrow > 0.06, narrow  # locked out: the headwind's offset stays (measured 8.1 cm)
+    assert narrow > 0.06, narrow  # locked out: the headwind's offset stays (measured 8.6 cm)
     assert robot < 0.02, robot  # integrated away (measured 1.0 cm)
+
+
+def test_the_robots_position_damping_keeps_a_randomised_robot_within_the_hover_tilt_check():
+    """Randomised seed 8 hovers 2.9 deg off the vertical, which leaves about 2 deg for rocking.  With the
+    position damping the tune found (1.63, integral 0.134 Hz) it rocked past that; with the robot's (1.10,
+    0.20 Hz) it stays inside the acceptance's 5 deg (README, "Position damping")."""
+    import dataclasses
+
+    from flapsim import scenario as scenario_mod
+    from flapsim.hover import sim
+    from flapsim.hover.control import HoverGains
+
+    g = HoverGains.for_variant("robot")
+    assert (g.position_damping, g.position_integral_hz) == (1.10, 0.20)
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, controller_kind="cascaded")
+    robot = sim.run(sc).summary
+    tuned = sim.run(dataclasses.replace(sc, gains={"position_damping": 1.631541,
+                                                   "position_integral_hz": 0.134327})).summary
+    # (measured over the 6 s: rocking 2.2 against 3.8 deg, max tilt 4.4 against 6.7 deg)
+    assert robot["max_rocking_deg"] < 3.0 < tuned["max_rocking_deg"], (robot["max_rocking_deg"],
+                                                                       tuned["max_rocking_deg"])
+    assert robot["max_tilt_deg"] < 5.0 < tuned["max_tilt_deg"], (robot["max_tilt_deg"], tuned["max_tilt_deg"])

@@ -432,8 +432,12 @@ class HoverGains:
         30 ms late) are the best of ``flapsim tune --controller cascaded --cases tilt:0,tilt:2,tilt:4,tilt:6,
         tilt:8,push:1,push:3,push:5,push:7,push:9`` (ten randomised robots, 1.5 s each, searched from the
         former robot gains, with the allocation on the nominal robot's derivatives), to the search's own six
-        decimals: attitude 3.73 Hz with damping 1.55, position 0.581 Hz with damping 1.63, position integral
-        0.134 Hz, altitude 1.01 Hz (README, "Hover").  The former ones (attitude 3.39 Hz with damping 1.38,
+        decimals: attitude 3.73 Hz with damping 1.55, position 0.581 Hz, altitude 1.01 Hz (README, "Hover").
+        The position damping and integral are set by hand, 1.10 and 0.20 Hz, from 6 s flights of ten randomised
+        robots: the search's (damping 1.63, integral 0.134 Hz) passed the hover tilt check (< 5 deg) on 4 of
+        them, these on 7.  The search's cost weighs tilt by its RMS and did not see that; less damping let the
+        gust scenario's headwind push further, and the faster integral gives that back (README, "Position
+        damping").  The former ones (attitude 3.39 Hz with damping 1.38,
         position 0.595 Hz with damping 1.62, integral 0.135 Hz, altitude 1.08 Hz), the best of the default
         four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these gave 2.9 deg (both at 68 Hz), and
         passed on no randomised robot.  Earlier gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7,
@@ -445,8 +449,8 @@ class HoverGains:
         is about one update's worth of correction per update, with the loop's delays (the readings'
         one-wingbeat mean, the motion capture's latency, the drive's response) on top: randomised seed 0
         grew an 8 Hz roll oscillation to 16.6 deg, and only rate gains within 56-64 1/s held it, which rocked
-        other robots.  At 136 Hz it rocks by 2.8 deg, and no randomised robot by more than 4.2 deg (README,
-        "Hover").
+        other robots.  At 136 Hz it rocks by 2.2 deg, and no randomised robot by more than 3.0 deg (README,
+        "Hover"; 2.8 and 4.2 deg with the search's position damping).
 
         The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  The
         ``gust`` scenario's steady 0.3 m/s headwind pushes the nominal robot past 4 cm before its slow integral
@@ -458,7 +462,7 @@ class HoverGains:
         from .drive import CONTROL_RATE_HZ
 
         base = {"robot": {"rate_hz": CONTROL_RATE_HZ, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
-                          "position_hz": 0.580714, "position_damping": 1.631541, "position_integral_hz": 0.134327,
+                          "position_hz": 0.580714, "position_damping": 1.10, "position_integral_hz": 0.20,
                           "altitude_hz": 1.005086, "integral_band_m": 0.10}
                 }.get(variant, {})
         return cls(**{**base, **overrides})
