@@ -156,6 +156,7 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
     assert robot < 0.02, robot  # integrated away (measured 1.0 cm)
 
 
+@pytest.mark.slow
 def test_the_robots_position_damping_keeps_a_randomised_robot_within_the_hover_tilt_check():
     """Randomised seed 8 hovers 2.9 deg off the vertical, which leaves about 2 deg for rocking.  With the
     position damping the tune found (1.63, integral 0.134 Hz) it rocked past that; with the robot's (1.10,

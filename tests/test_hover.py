@@ -403,8 +403,9 @@ def test_hover_cli_prints_the_summary_and_the_open_loop_swing(capsys):
 
 def test_the_cascaded_controller_holds_the_robot_behind_its_own_sensors():
     """Behind the robot's sensors (motion capture 30 ms late) the cascaded controller's robot gains hold the
-    hover (measured over 6 s: RMS 0.83 cm, max tilt 2.9 deg, rocking 2.7 deg; the gains before them 1.21 cm,
-    4.5 deg; earlier gains rocked it by 8 deg at RMS 1.4 cm, and a position damping of 1.5 by 24-32 deg)."""
+    hover (measured over 6 s: RMS 0.73 cm, max tilt 2.1 deg, rocking 1.9 deg; with the tune's position damping
+    0.83 cm and 2.3 deg; the gains before them 1.21 cm, 4.5 deg at 68 Hz; earlier gains rocked it by 8 deg at RMS
+    1.4 cm, and a position damping of 1.5, at the 0.1 ms step, by 24-32 deg)."""
     sc = dataclasses.replace(scenario_mod.load("hover"), controller_kind="cascaded", seconds=3.0)
     s = sim.run(sc).summary
     assert s["controller"] == "CascadedHover" and s["sensors"] == "robot"

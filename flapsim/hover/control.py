@@ -439,7 +439,8 @@ class HoverGains:
         gust scenario's headwind push further, and the faster integral gives that back (README, "Position
         damping").  The former ones (attitude 3.39 Hz with damping 1.38,
         position 0.595 Hz with damping 1.62, integral 0.135 Hz, altitude 1.08 Hz), the best of the default
-        four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where these gave 2.9 deg (both at 68 Hz), and
+        four cases on two robots, gave the nominal hover a max tilt of 4.5 deg where the search's gave 2.9 deg (both at
+        68 Hz, both with the search's position damping), and
         passed on no randomised robot.  Earlier gains (attitude 2.5 Hz, position 0.6 Hz with damping 0.7,
         integral 0.4 Hz, from grids of 3 s hovers) flew the gust to 10.8 cm; earlier still (at the 0.1 ms
         step, in the setpoint's heading frame) a position damping of 1.5 rocked the robot by 24-32 deg.
@@ -455,9 +456,10 @@ class HoverGains:
         The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  The
         ``gust`` scenario's steady 0.3 m/s headwind pushes the nominal robot past 4 cm before its slow integral
         catches up; with a 0.04 m band the integral then stops for good.  Flown in that headwind alone for 4 s,
-        the robot ends 8.0 cm downwind with the 0.04 m band and within 0.6 cm with 0.10 m
-        (``tests/test_cascaded.py``).  With the 0.04 m band the ``gust`` scenario took 5 of 10 randomised
-        robots past 10 cm; with 0.10 m every one stays within 5.6-8.6 cm (README, "Hover").  Transients past
+        the robot stays 8.6 cm downwind with the 0.04 m band and within 1.0 cm with 0.10 m (the mean over the
+        last 0.5 s, ``tests/test_cascaded.py``).  With the 0.04 m band and the search's position damping the
+        ``gust`` scenario took 5 of 10 randomised robots past 10 cm; with 0.10 m and the robot's every one stays
+        within 5.7-8.7 cm (README, "Hover").  Transients past
         0.10 m still do not wind the integral up."""
         from .drive import CONTROL_RATE_HZ
 
