@@ -1,13 +1,16 @@
 """The cascaded controller's allocation and heading frame, on a synthetic trim (no simulation); then the
 derivatives sim.make_controller gives it (the nominal robot's trim); last, flights of the robot: its
-controller's rate and its position integral's band."""
+controller's rate, its position integral's band and its position damping."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from flapsim.hover.control import CascadedHover, Reading, Setpoint
+from flapsim import scenario as scenario_mod
+from flapsim.hover import sim
+from flapsim.hover.control import CascadedHover, HoverGains, Reading, Setpoint
 from flapsim.hover.drive import VoltageCommand
 from flapsim.hover.trim import Trim
 
@@ -100,11 +103,6 @@ def test_given_derivatives_the_allocation_inverts_them_not_the_trims():
 
 
 def test_a_randomised_robots_cascaded_controller_allocates_on_the_nominal_robots_derivatives():
-    import dataclasses
-
-    from flapsim import scenario as scenario_mod
-    from flapsim.hover import sim
-
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded")
     c = sim.make_controller(sc, 0.0125)
     np.testing.assert_array_equal(c.derivatives, sim.trim_for("robot", sc.aero_config()).derivatives)
@@ -114,12 +112,6 @@ def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_see
     """Twice a wingbeat, the robot's gains put randomised seed 0's attitude loop past its margin (a growing
     roll oscillation, README "Hover"): it rocks by more over 3.5 s.  Four times a wingbeat, the default, the
     same gains hold it."""
-    import dataclasses
-
-    from flapsim import scenario as scenario_mod
-    from flapsim.hover import sim
-    from flapsim.hover.control import HoverGains
-
     assert HoverGains.for_variant("robot").rate_hz == 136.0 and HoverGains.for_variant("actuated").rate_hz == 68.0
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded",
                              seconds=3.5)
@@ -136,12 +128,6 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
     """The gust scenario's steady 0.3 m/s headwind alone, 4 s: it pushes the nominal robot past 4 cm before the
     position integral catches up.  With the default band (0.04 m) the integral then stops, and the robot stays
     some 8 cm downwind; with the robot's (0.10 m) it keeps integrating and brings the robot back."""
-    import dataclasses
-
-    from flapsim import scenario as scenario_mod
-    from flapsim.hover import sim
-    from flapsim.hover.control import HoverGains
-
     assert HoverGains.for_variant("robot").integral_band_m == 0.10 and HoverGains().integral_band_m == 0.04
     base = dataclasses.replace(scenario_mod.load("gust"), controller_kind="cascaded", wind_gust=(0.0, 0.0, 0.0),
                                gust_duration_s=0.0, seconds=4.0)
@@ -161,12 +147,6 @@ def test_the_robots_position_damping_keeps_a_randomised_robot_within_the_hover_t
     """Randomised seed 8 hovers 2.9 deg off the vertical, which leaves about 2 deg for rocking.  With the
     position damping the tune found (1.63, integral 0.134 Hz) it rocked past that; with the robot's (1.10,
     0.20 Hz) it stays inside the acceptance's 5 deg (README, "Position damping")."""
-    import dataclasses
-
-    from flapsim import scenario as scenario_mod
-    from flapsim.hover import sim
-    from flapsim.hover.control import HoverGains
-
     g = HoverGains.for_variant("robot")
     assert (g.position_damping, g.position_integral_hz) == (1.10, 0.20)
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, controller_kind="cascaded")

@@ -25,6 +25,7 @@ import math
 import mujoco
 import numpy as np
 
+from .drive import CONTROL_RATE_HZ
 from .trim import Trim
 from .vehicle import Measurement
 from .wingbeat import WingbeatCommand
@@ -461,8 +462,6 @@ class HoverGains:
         ``gust`` scenario took 5 of 10 randomised robots past 10 cm; with 0.10 m and the robot's every one stays
         within 5.7-8.7 cm (README, "Hover").  Transients past
         0.10 m still do not wind the integral up."""
-        from .drive import CONTROL_RATE_HZ
-
         base = {"robot": {"rate_hz": CONTROL_RATE_HZ, "attitude_hz": 3.725707, "attitude_damping": 1.54896,
                           "position_hz": 0.580714, "position_damping": 1.10, "position_integral_hz": 0.20,
                           "altitude_hz": 1.005086, "integral_band_m": 0.10}

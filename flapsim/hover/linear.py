@@ -32,6 +32,7 @@ import numpy as np
 
 from . import batch
 from .control import _heading, _yaw_error
+from .drive import CONTROL_RATE_HZ
 from .trim import Trim
 from .vehicle import Hummingbird
 from .wingbeat import WingbeatCommand
@@ -506,11 +507,9 @@ class LQRWeights:
         at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg.
         The robot's LQR runs four times a wingbeat (136 Hz; its voltage command takes effect when it is
         written): at twice a wingbeat 6 of the ten randomised robots passed the acceptance as written, and
-        its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 (the most these four inputs reach: README, randomised
-        vehicles) and 3.4-4.6 cm.  The orbit's settling flight keeps its own weights
+        its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 (the most these four inputs reach unless seed 9 passes
+        too: README, randomised vehicles) and 3.4-4.6 cm.  The orbit's settling flight keeps its own weights
         (``orbit.SETTLE_LQR``, twice a wingbeat)."""
-        from .drive import CONTROL_RATE_HZ
-
         base = {"robot": {"rate_rad_s": 1.0, "rate_hz": CONTROL_RATE_HZ}}.get(variant, {})
         return cls(**{**base, **overrides})
 

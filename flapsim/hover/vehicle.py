@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import re
 
 import mujoco
@@ -430,7 +431,7 @@ class Hummingbird:
         """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
         (negative: beyond; NaN when a joint angle is NaN, as numpy's min would give)."""
         q = self.data.qpos[self._limit_adr].tolist()
-        if any(x != x for x in q):  # NaN: Python's min would skip it depending on the order
-            return float("nan")
+        if math.isnan(sum(q)):  # a NaN angle (a diverged state): Python's min would skip it depending on the order
+            return math.nan
         return min(min(x - lo for x, lo in zip(q, self._limit_lo, strict=True)),
                    min(hi - x for x, hi in zip(q, self._limit_hi, strict=True)))
