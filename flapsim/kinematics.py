@@ -253,6 +253,17 @@ def motor_voltage(amp: float, sigma: float, bias: float, f: float, tp: float, su
     return min(max(u + bias, -supply), supply)
 
 
+#: The range of one motor's first half-cycle, cycle fraction (flapsim.hover.drive.SIGMA_RANGE).
+SIGMA_LO, SIGMA_HI = 0.35, 0.65
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def motor_sigma(offset: float) -> float:
+    """One motor's first half-cycle, cycle fraction: ``1/2 + offset`` (offset = common split -/+ split cycle for
+    the left/right motor, flapsim.hover.drive) kept within [SIGMA_LO, SIGMA_HI], Flappy's split range."""
+    return min(max(0.5 + offset, SIGMA_LO), SIGMA_HI)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def gust_ramp(t: float, start: float, duration: float) -> float:
     """The gust's share (0 to 1) at time ``t``: on over [start, start + duration] s, in and out over

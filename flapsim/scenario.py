@@ -14,9 +14,9 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
                                   # wake fills); the robot starts on its orbit (flapsim.hover.orbit) instead
     randomize_vehicle = false     # the robot only: draw this vehicle from the build-to-build spread, by seed
     controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
-                                  # (default): lqr on the robot behind its own sensors (both hold 7 of 10
+                                  # (default): lqr on the robot behind its own sensors (both hold 9 of 10
                                   # randomised robots as written over 6 s; the LQR holds them closer, gusts
-                                  # within 3.4-4.6 cm against 5.7-8.7), cascaded otherwise
+                                  # within 3.4-4.6 cm against 5.7-8.9), cascaded otherwise
 
     [start]
     position_m = [0.0, 0.0, 0.3]
@@ -181,10 +181,10 @@ class Scenario:
     @property
     def controller(self) -> str:
         """The controller that flies: ``controller_kind``, with "auto" resolved (lqr on the robot behind its own
-        sensors, cascaded otherwise).  On the robot both controllers pass the acceptance as written on 7 of 10
-        randomised robots over 6 s; the LQR holds them closer (hover RMS 0.39-0.48 cm against 0.49-1.12 cm,
-        gusts within 3.4-4.6 cm against 5.7-8.7 cm), the cascaded controller keeps its 7 over 30 s where the
-        LQR keeps 5 (README, "Hover")."""
+        sensors, cascaded otherwise).  On the robot, each randomised robot on its levelled orbit, both
+        controllers pass the acceptance as written on 9 of 10 over 6 s and over 30 s; the LQR holds them closer
+        (hover RMS 0.40-0.51 cm against 0.49-1.09 cm, gusts within 3.4-4.6 cm against 5.7-8.9 cm), the cascaded
+        controller with more room in tilt (seed 1: 2.8 deg against 4.9) (README, "Hover")."""
         if self.controller_kind != "auto":
             return self.controller_kind
         return "lqr" if self.variant == "robot" and self.sensor_kind == "robot" else "cascaded"

@@ -108,19 +108,20 @@ def test_a_randomised_robots_cascaded_controller_allocates_on_the_nominal_robots
     np.testing.assert_array_equal(c.derivatives, sim.trim_for("robot", sc.aero_config()).derivatives)
 
 
-def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_seed_0_without_its_roll_oscillation():
-    """Twice a wingbeat, the robot's gains put randomised seed 0's attitude loop past its margin (a growing
-    roll oscillation, README "Hover"): it rocks by more over 3.5 s.  Four times a wingbeat, the default, the
-    same gains hold it."""
+def test_the_robots_cascaded_controller_runs_four_times_a_wingbeat_and_holds_randomised_seed_0():
+    """The robot's gains update four times a wingbeat (the idealised variants' twice); the rate setting takes
+    effect, and randomised seed 0, on its levelled orbit, holds at either rate over 3.5 s.  (Before the level
+    trim, its hover tilted 2.3 deg in pitch, and at twice a wingbeat a roll oscillation grew in it until it
+    rocked by 11.8 deg over the same 3.5 s: README, "Four updates a wingbeat".)"""
     assert HoverGains.for_variant("robot").rate_hz == 136.0 and HoverGains.for_variant("actuated").rate_hz == 68.0
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=0, controller_kind="cascaded",
                              seconds=3.5)
     fast = sim.run(sc).summary
     slow = sim.run(dataclasses.replace(sc, gains={"rate_hz": 68.0})).summary
     assert fast["controller_updates_per_wingbeat"] == 4 and slow["controller_updates_per_wingbeat"] == 2
-    # (measured: 2.1 deg at 136 Hz, 11.8 deg at 68 Hz, from 1 s to 3.5 s; the limits sit between, with room for
-    # round-off on either side)
-    assert fast["max_rocking_deg"] < 4.5 and slow["max_rocking_deg"] > 6.0, (fast["max_rocking_deg"],
+    assert fast["start"]["common_split"] < 0.0  # (levelled: -0.033)
+    # (measured from 1 s to 3.5 s: 2.2 deg at 136 Hz, 2.7 deg at 68 Hz; 5 deg is the acceptance's whole tilt)
+    assert fast["max_rocking_deg"] < 4.0 and slow["max_rocking_deg"] < 4.0, (fast["max_rocking_deg"],
                                                                             slow["max_rocking_deg"])
 
 
@@ -143,17 +144,18 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
 
 
 @pytest.mark.slow
-def test_the_robots_position_damping_keeps_a_randomised_robot_within_the_hover_tilt_check():
-    """Randomised seed 8 hovers 2.9 deg off the vertical, which leaves about 2 deg for rocking.  With the
-    position damping the tune found (1.63, integral 0.134 Hz) it rocked past that; with the robot's (1.10,
-    0.20 Hz) it stays inside the acceptance's 5 deg (README, "Position damping")."""
+def test_the_robots_position_damping_rocks_a_randomised_robot_less_than_the_tunes():
+    """Randomised seed 8 rocks less with the robot's position damping (1.10, integral 0.20 Hz) than with the one the
+    tune found (1.63, integral 0.134 Hz), and stays inside the acceptance's 5 deg.  (Before the level trim it hovered
+    3.0 deg off the vertical, and the tune's damping took it past 5 deg: README, "Position damping".)"""
     g = HoverGains.for_variant("robot")
     assert (g.position_damping, g.position_integral_hz) == (1.10, 0.20)
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, controller_kind="cascaded")
     robot = sim.run(sc).summary
     tuned = sim.run(dataclasses.replace(sc, gains={"position_damping": 1.631541,
                                                    "position_integral_hz": 0.134327})).summary
-    # (measured over the 6 s: rocking 2.2 against 3.8 deg, max tilt 4.4 against 6.7 deg)
-    assert robot["max_rocking_deg"] < 3.0 < tuned["max_rocking_deg"], (robot["max_rocking_deg"],
+    # (measured over the 6 s, levelled: rocking 2.1 against 3.5 deg, max tilt 2.6 against 4.1 deg; before the
+    # level trim rocking 2.2 against 3.8, max tilt 4.4 against 6.7)
+    assert robot["max_rocking_deg"] < 2.8 < tuned["max_rocking_deg"], (robot["max_rocking_deg"],
                                                                        tuned["max_rocking_deg"])
-    assert robot["max_tilt_deg"] < 5.0 < tuned["max_tilt_deg"], (robot["max_tilt_deg"], tuned["max_tilt_deg"])
+    assert robot["max_tilt_deg"] < 5.0, robot["max_tilt_deg"]

@@ -124,7 +124,8 @@ def test_an_idealised_variant_keeps_its_wingbeat_action():
 def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
     """With randomize_robots = 2 each episode's physics is the robot drawn from its seed (the same masses,
     springs, stops and motor gains as Hummingbird(randomize=seed), a separately built model), it starts at that
-    robot's trim, and an episode of the same robot again has the same model (no draw compounds)."""
+    robot's trim (its common split kept through the actions), and an episode of the same robot again has the same
+    model (no draw compounds)."""
     import dataclasses
 
     from flapsim.hover.vehicle import Hummingbird
@@ -133,7 +134,8 @@ def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
 
     def trim_of(seed):  # a stand-in for the trim solve: a distinguishable command per robot, no seconds spent
         base = env.task.nominal_trim
-        trims[seed] = dataclasses.replace(base, command=base.command.changed(bias=0.1 * (seed + 1)))
+        cmd = dataclasses.replace(base.command.changed(bias=0.1 * (seed + 1)), common_split=-0.02 * (seed + 1))
+        trims[seed] = dataclasses.replace(base, command=cmd)
         return trims[seed]
 
     env = fenv.hover_env(seed=3, options=fenv.TaskOptions(randomize_robots=2, start_on_orbit=False, **{
@@ -149,6 +151,11 @@ def test_randomised_robots_fly_their_own_model_and_trim_each_episode():
                      "body_mass", "body_inertia"):
             np.testing.assert_allclose(getattr(m, name), getattr(ref, name), rtol=1e-12, err_msg=name)
         np.testing.assert_array_equal(env.task.trim_action, trims[k].command.as_tuple())
+        # the action is the four inputs; the trim's common split (a setting, not an action) stays the robot's
+        assert len(env.task.trim_action) == 4
+        env.step(env.task.trim_action + np.array([0.5, 0.0, 0.0, 0.01]))
+        assert env.task.pattern._cmd.common_split == trims[k].command.common_split != 0.0
+        assert env.task.pattern._cmd.amplitude == pytest.approx(trims[k].command.amplitude + 0.5)
         seen.setdefault(k, m.body_mass.copy())
         np.testing.assert_array_equal(m.body_mass, seen[k])
     assert set(seen) == {0, 1}

@@ -312,6 +312,32 @@ def test_a_user_controller_plugs_in():
     assert r.summary["sim_s"] == pytest.approx(0.2, abs=1.5e-4)  # (whole steps of the model's timestep)
 
 
+def test_a_user_controller_that_builds_its_commands_afresh_keeps_the_trims_common_split(monkeypatch):
+    """A levelled randomised robot (seed 8: its orbit's common split about -0.04) under a controller that returns
+    VoltageCommand(...) of its own, without the common split: every command the drive gets carries the trim's."""
+    from flapsim.hover.drive import VoltageCommand, VoltageDrive
+
+    class Fresh:
+        rate_hz = 136.0
+
+        def reset(self, trim_, setpoint):
+            self.trim = trim_
+
+        def update(self, reading, setpoint):
+            c = self.trim.command
+            return VoltageCommand(amplitude=c.amplitude, differential=c.differential, bias=c.bias,
+                                  split_cycle=c.split_cycle)
+
+    seen = []
+    real = VoltageDrive.command
+    monkeypatch.setattr(VoltageDrive, "command", lambda self, cmd: (seen.append(cmd), real(self, cmd))[1])
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, seconds=0.1)
+    r = sim.run(sc, controller=Fresh())
+    c = r.summary["start"]["common_split"]
+    assert c < -0.02 and len(seen) >= 10
+    assert all(cmd.common_split == c for cmd in seen)
+
+
 @pytest.mark.filterwarnings("ignore:flapsim. .* steps per wingbeat:RuntimeWarning")
 def test_passive_pitch_variant_trims_and_runs_stably():
     sc = scenario_mod.load("hover_passive")

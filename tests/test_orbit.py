@@ -280,3 +280,78 @@ def test_a_randomised_robot_that_needs_yaw_trim_settles_with_its_heading_held(fo
     with pytest.raises(ValueError, match="from its setpoint"):
         orbit.find(Hummingbird("robot", config=cfg, randomize=7, engine="native"), tr, LQRHover(lm, former),
                    seconds=3.0)
+
+
+def _pitch_model(theta0, slope, curve=0.0, fail_beyond=None):
+    """A stand-in for orbit.find: an orbit whose mean body pitch is theta0 + slope c + curve c^2 (rad) for the
+    trim's common split c, counting the flights (ValueError beyond ``fail_beyond``, as an unsettled flight)."""
+    import dataclasses
+
+    from flapsim.hover.drive import VoltageCommand
+
+    flights = []
+
+    def make(cmd):
+        c = cmd.common_split
+        return orbit.Orbit(parts={}, plugin=np.zeros(0), wings=slice(0, 0), command=cmd, t0=0.0,
+                           body_pitch=theta0 + slope * c + curve * c * c, seconds=10.0)
+
+    def fly(trim, start_from):
+        assert start_from.command.common_split in [0.0] + flights  # (each flight starts on an orbit flown)
+        flights.append(trim.command.common_split)
+        if fail_beyond is not None and abs(trim.command.common_split) > fail_beyond:
+            raise ValueError("after 10 s the robot is 9.0 cm from its setpoint")
+        return make(trim.command)
+
+    cmd = VoltageCommand(amplitude=8.8, split_cycle=0.02)
+    tr = dataclasses.make_dataclass("T", [("command", object)], frozen=True)(cmd)  # (level only carries the trim)
+    return tr, make(cmd), fly, flights
+
+
+def test_level_finds_the_common_split_that_zeroes_the_orbits_pitch_by_the_secant_method():
+    """Against a pitch that is not linear in the common split, with a slope unlike the first guess's: within the
+    tolerance in a few flights; an orbit already within it is kept as it is, without a flight."""
+    tr, start, fly, flights = _pitch_model(math.radians(-4.0), -0.9, curve=2.0)
+    out = orbit.level(fly, tr, start)
+    assert abs(out.body_pitch) <= orbit.LEVEL_TOL and len(flights) <= 6
+    assert all(abs(b - a) <= orbit.LEVEL_MAX_STEP + 1e-15 for a, b in zip([0.0] + flights, flights))
+    c = out.command.common_split
+    assert math.radians(-4.0) - 0.9 * c + 2.0 * c * c == pytest.approx(out.body_pitch)
+    assert out.command.split_cycle == 0.02 and out.command.amplitude == 8.8  # (only the common split moved)
+    tr, start, fly, flights = _pitch_model(math.radians(0.3), -1.2)
+    assert orbit.level(fly, tr, start) is start and flights == []
+
+
+def test_level_keeps_the_yaw_reserve_and_the_least_tilted_orbit_when_it_cannot_level():
+    """A robot that would need more common split than the yaw reserve leaves stops at the range's end (|c| =
+    0.15 - |split| - reserve), with the orbit of least pitch; a settling flight that fails stops the search and
+    the best orbit so far stays."""
+    tr, start, fly, flights = _pitch_model(math.radians(9.0), -1.2)
+    out = orbit.level(fly, tr, start)
+    lim = 0.15 - 0.02 - orbit.YAW_RESERVE
+    assert out.command.common_split == pytest.approx(lim) and max(abs(c) for c in flights) <= lim + 1e-15
+    assert out.body_pitch == pytest.approx(math.radians(9.0) - 1.2 * lim)
+    tr, start, fly, flights = _pitch_model(math.radians(-6.0), -1.2, fail_beyond=0.03)
+    assert orbit.level(fly, tr, start) is start and len(flights) == 1
+
+
+def test_a_randomised_robot_whose_pitch_stops_tilt_its_hover_flies_level_on_its_common_split(found):
+    """Randomised seed 8's stops tilt its free hover by about -3 deg in pitch with the common split at 0; its
+    orbit is levelled (within LEVEL_TOL) by a common split of about -0.04.  Flown from that orbit with the common
+    split back at 0 (a settling flight as find's), it returns to about -3 deg: the split, not the search, levels
+    it."""
+    import dataclasses
+
+    from flapsim.hover.linear import LQRHover, LQRWeights
+
+    cfg = found[0]
+    orb = sim.orbit_for("robot", cfg, randomize=8)
+    assert abs(orb.body_pitch) <= orbit.LEVEL_TOL and orb.command.common_split < -0.02, (
+        math.degrees(orb.body_pitch), orb.command.common_split)
+    tr = sim.trim_for("robot", cfg, randomize=8)
+    assert tr.command.common_split == 0.0  # (the held-body trim leaves it; the orbit's levelling sets it)
+    undone = orbit.find(Hummingbird("robot", config=cfg, randomize=8, engine="native"), tr,
+                        LQRHover(sim.linear_for("robot", cfg), LQRWeights(**orbit.SETTLE_LQR)),
+                        start_from=orb)
+    assert undone.command.common_split == 0.0
+    assert math.degrees(undone.body_pitch) < -2.0, math.degrees(undone.body_pitch)  # (measured -3.0 deg)

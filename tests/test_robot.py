@@ -87,9 +87,12 @@ def test_the_native_steps_drive_is_the_python_waveform():
 
     st = np.zeros(NS)
     for cmd, t0 in ((VoltageCommand(amplitude=10.0, differential=1.0, bias=0.5, split_cycle=0.1), 0.0),
-                    (VoltageCommand(amplitude=17.5, differential=-2.0, bias=3.0, split_cycle=-0.12), 0.0123)):
+                    (VoltageCommand(amplitude=17.5, differential=-2.0, bias=3.0, split_cycle=-0.12), 0.0123),
+                    (VoltageCommand(amplitude=9.0, differential=0.3, split_cycle=0.04, common_split=-0.08), 0.002),
+                    (VoltageCommand(amplitude=9.0, split_cycle=0.1, common_split=0.12), 0.0)):  # (one sigma clipped)
         st[S["amplitude"]], st[S["differential"]], st[S["bias"]] = cmd.amplitude, cmd.differential, cmd.bias
         st[S["split_cycle"]], st[S["frequency"]], st[S["t0"]] = cmd.split_cycle, 34.0, t0
+        st[S["common_split"]] = cmd.common_split
         ctrl = np.zeros(3)
         for t in np.linspace(t0, t0 + 2 / 34.0, 257):
             drive_step(st, ctrl, 2, 0, SUPPLY_V, t)
@@ -109,6 +112,36 @@ def test_the_voltage_waveform_is_flappys():
     drive = VoltageDrive(c)
     drive(2.5 * T)
     assert drive.phase == pytest.approx(2.5)
+
+
+def _trough(cmd, side, n=20001):
+    """Where (cycle fraction) one motor's voltage is least over a cycle: the end of its first half-cycle."""
+    T = 1 / 34.0
+    ts = np.linspace(0.0, T, n, endpoint=False)
+    return float(ts[np.argmin([waveform(cmd, t)[side] for t in ts])] / T)
+
+
+def test_the_common_split_lengthens_both_motors_first_half_cycle_within_flappys_range():
+    """Both motors' first half-cycle lasts 1/2 + common split -/+ split cycle of the cycle (the troughs found by
+    sampling the waveform), each kept within 0.35-0.65; the amplitude, bias and peak are unchanged."""
+    from flapsim.hover.drive import SIGMA_RANGE
+
+    assert SIGMA_RANGE == (0.35, 0.65)
+    c = VoltageCommand(amplitude=10.0, bias=0.5, split_cycle=0.03, common_split=0.08)
+    assert _trough(c, 0) == pytest.approx(0.5 + 0.08 - 0.03, abs=1e-4)
+    assert _trough(c, 1) == pytest.approx(0.5 + 0.08 + 0.03, abs=1e-4)
+    assert waveform(c, 0.0) == pytest.approx((10.5, 10.5))
+    assert min(waveform(c, t)[0] for t in np.linspace(0, 1 / 34.0, 2001)) == pytest.approx(-9.5, abs=1e-4)
+    clipped = VoltageCommand(amplitude=10.0, split_cycle=0.1, common_split=-0.12)
+    assert _trough(clipped, 0) == pytest.approx(0.35, abs=1e-4)  # (1/2 - 0.12 - 0.1 = 0.28, kept at 0.35)
+    assert _trough(clipped, 1) == pytest.approx(0.48, abs=1e-4)
+    for bad in (0.2, float("nan")):
+        with pytest.raises(ValueError, match="common_split"):
+            VoltageCommand(common_split=bad)
+    assert VoltageCommand.saturated(common_split=0.4).common_split == 0.15
+    # a setting, not a control input: the controllers' changes carry it, the inputs' tuple leaves it out
+    assert c.changed(amplitude=0.5).common_split == 0.08
+    assert len(c.as_tuple()) == 4 and c.settings() == {"common_split": 0.08}
 
 
 @pytest.fixture(scope="module")
@@ -137,6 +170,24 @@ def test_hover_trim_against_the_robots_published_figures(trimmed):
     # the free pitch hinge rests on its stops through the strokes, and the stiff stops hold it there
     swing = np.abs(np.array(beta) - math.pi / 2)
     assert 0.75 < swing.max() < 0.7854 + 0.06, swing.max()
+
+
+def test_the_common_split_moves_the_held_robots_mean_force_fore_and_aft_and_keeps_its_symmetry(trimmed):
+    """Body held at its trim, the nominal robot's mean wrench (aerodynamics and gravity) with the common split at
+    -0.05, 0 and +0.05: the fore-aft force moves forwards with it, by 4-9 % of the weight each way (measured +0.062
+    W from 0 to +0.05, +0.045 W from -0.05 to 0), and the mirror symmetry of the robot and of a waveform that is
+    the same on both motors keeps the side force, roll and yaw moments where they were: the common split is a pitch trim alone."""
+    from flapsim.hover import trim as trim_mod
+
+    hb = Hummingbird("robot", engine="native")
+    w = {c: trim_mod.mean_wrench(hb, dataclasses.replace(trimmed.command, common_split=c),
+                                 body_pitch=trimmed.body_pitch, free=False) / trimmed.weight
+         for c in (-0.05, 0.0, 0.05)}
+    up, down = w[0.05][0] - w[0.0][0], w[0.0][0] - w[-0.05][0]
+    assert 0.04 < up < 0.09 and 0.04 < down < 0.09, (up, down)
+    for c in (-0.05, 0.05):  # side force, roll and yaw moments move by under 1e-4 of the fore-aft force's move
+        moved = w[c] - w[0.0]  # (per weight; moments per weight, m: at c = 0 they are below 1e-6 of it already)
+        assert np.all(np.abs(moved[[1, 3, 5]]) < 1e-4 * abs(moved[0])), (c, moved)
 
 
 def test_held_at_its_trim_the_robots_wingbeats_repeat(trimmed):

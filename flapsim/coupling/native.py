@@ -40,7 +40,7 @@ import numba
 import numpy as np
 from numba import types
 
-from ..kinematics import gust_ramp, motor_voltage
+from ..kinematics import gust_ramp, motor_sigma, motor_voltage
 from . import fastpath, rawmem
 from .mjlayout import LayoutError, offsets
 
@@ -59,7 +59,7 @@ S = {name: i for i, name in enumerate((
     "wind_x", "wind_y", "wind_z", "gust_x", "gust_y", "gust_z", "gust_start", "gust_duration",
     "lift_impulse", "work", "fingerprint", "first",
     "hold", "hold_qadr", "hold_vadr", *(f"hold_q{i}" for i in range(7)), *(f"hold_v{i}" for i in range(6)),
-    "wind_now_x", "wind_now_y", "wind_now_z",
+    "wind_now_x", "wind_now_y", "wind_now_z", "common_split",
 ))}
 NS = 64  # header size
 assert len(S) <= NS
@@ -122,7 +122,7 @@ def _offsets_tuple() -> tuple:
 P_WIND, P_GUST, P_GT0, P_GDUR = S["wind_x"], S["gust_x"], S["gust_start"], S["gust_duration"]
 P_LIFT, P_WORK, P_FINGER, P_FIRST = (S[k] for k in ("lift_impulse", "work", "fingerprint", "first"))
 P_HOLD, P_HQADR, P_HVADR, P_HQ, P_HV = S["hold"], S["hold_qadr"], S["hold_vadr"], S["hold_q0"], S["hold_v0"]
-P_WNOW = S["wind_now_x"]
+P_WNOW, P_COMMON = S["wind_now_x"], S["common_split"]
 _BADK, _BADL, _BADLAY = fastpath.BAD_KINEMATICS, fastpath.BAD_LOADS, fastpath.BAD_LAYOUT
 
 
@@ -198,14 +198,14 @@ def _fingerprint(c, d, nbody, O):
 @numba.njit(nogil=True, cache=True, error_model="numpy")
 def drive_step(st, ctrl, left, right, supply, t):
     """The drive of one step: both motors' voltages (V) of the command in the state header ``st`` (amplitude,
-    differential, bias, split cycle, frequency, time origin) at time ``t`` (s) into ``ctrl[left]`` and
-    ``ctrl[right]``, clipped to +-``supply`` V (drive.waveform's law; ``flapsim bench`` times it alone)."""
+    differential, bias, split cycle, common split, frequency, time origin) at time ``t`` (s) into ``ctrl[left]``
+    and ``ctrl[right]``, clipped to +-``supply`` V (drive.waveform's law; ``flapsim bench`` times it alone)."""
     f = st[P_FREQ]
     T = 1.0 / f
     tp = (t - st[P_T0]) % T
-    A, dA, split, bias = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS]
-    ctrl[left] = motor_voltage(A + dA, 0.5 - split, bias, f, tp, supply)
-    ctrl[right] = motor_voltage(A - dA, 0.5 + split, bias, f, tp, supply)
+    A, dA, split, bias, common = st[P_AMP], st[P_DIFF], st[P_SPLIT], st[P_BIAS], st[P_COMMON]
+    ctrl[left] = motor_voltage(A + dA, motor_sigma(common - split), bias, f, tp, supply)
+    ctrl[right] = motor_voltage(A - dA, motor_sigma(common + split), bias, f, tp, supply)
 
 
 @numba.njit(nogil=True, cache=True, error_model="numpy")
@@ -565,8 +565,8 @@ class NativeAerodynamics:
             raise ValueError("command: the model has no motor_left and motor_right actuators to drive")
         st = self.state(data)
         st[S["drive"]] = DRIVE_VOLTAGE
-        st[S["amplitude"]], st[S["differential"]], st[S["bias"]], st[S["split_cycle"]] = (
-            cmd.amplitude, cmd.differential, cmd.bias, cmd.split_cycle)
+        st[S["amplitude"]], st[S["differential"]], st[S["bias"]], st[S["split_cycle"]], st[S["common_split"]] = (
+            cmd.amplitude, cmd.differential, cmd.bias, cmd.split_cycle, cmd.common_split)
         st[S["frequency"]] = cmd.frequency
         if t0 is not None:
             st[S["t0"]] = t0

@@ -451,8 +451,10 @@ class HoverGains:
         is about one update's worth of correction per update, with the loop's delays (the readings'
         one-wingbeat mean, the motion capture's latency, the drive's response) on top: randomised seed 0
         grew an 8 Hz roll oscillation to 16.6 deg, and only rate gains within 56-64 1/s held it, which rocked
-        other robots.  At 136 Hz it rocks by 2.2 deg, and no randomised robot by more than 3.0 deg (README,
-        "Hover"; 2.8 and 4.2 deg with the search's position damping).
+        other robots.  At 136 Hz it rocked by 2.2 deg, and no randomised robot by more than 3.0 deg (README,
+        "Hover"; 2.8 and 4.2 deg with the search's position damping).  Since each robot's hover is levelled
+        by its common split (``orbit.level``) no randomised robot rocks by more than 2.7 deg at 136 Hz, and
+        seed 0 holds at twice a wingbeat too (2.7 deg over 3.5 s): the oscillation grew in its tilted hover.
 
         The robot integrates position errors up to 0.10 m (``integral_band_m``; the default 0.04 m).  The
         ``gust`` scenario's steady 0.3 m/s headwind pushes the nominal robot past 4 cm before its slow integral

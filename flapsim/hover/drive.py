@@ -10,6 +10,14 @@ half-cycles are stretched by the split cycle, on a bias voltage,
 with t' = t mod T, T = 1/f, sigma = 1/2 -/+ split for the left/right motor, V = amplitude +/- differential
 for the left/right motor, and u clipped to the supply voltage (18 V).  The stroke amplitude and the wing
 pitch are not commanded: they come out of the motor, spring and wing dynamics.
+
+One setting goes beyond Flappy's waveform: a split cycle common to both motors, ``common_split`` c, so that
+sigma = 1/2 + c -/+ split, each motor's sigma kept within Flappy's 0.35-0.65 (:data:`SIGMA_RANGE`, what its
++-0.15 split range gives).  It moves the stroke-averaged force fore and aft (on the nominal robot, body held
+at its trim, c = +0.05 moves it by +0.062 of the weight, forwards along body x; README, "Hover"), which turns
+the body's hover pitch: the robot's trim sets it, once per robot, so that a robot whose pitch stops tilt its
+hover flies level (:func:`flapsim.hover.orbit.level`).  It is a trim setting, not a control input: the
+controllers and the dm_env action leave it where the trim put it.
 """
 
 from __future__ import annotations
@@ -17,11 +25,11 @@ from __future__ import annotations
 import dataclasses
 import types
 
-from ..kinematics import motor_voltage
+from ..kinematics import SIGMA_HI, SIGMA_LO, motor_sigma, motor_voltage
 from .wingbeat import CommandMixin
 
-__all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SUPPLY_V", "FREQUENCY_HZ", "CONTROL_RATE_HZ", "waveform",
-           "VoltageDrive"]
+__all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SETTING_LIMITS", "SIGMA_RANGE", "SUPPLY_V", "FREQUENCY_HZ",
+           "CONTROL_RATE_HZ", "waveform", "VoltageDrive"]
 
 #: The motors' supply limit, V (Flappy clips each motor's voltage to +-18 V).
 SUPPLY_V = 18.0
@@ -38,16 +46,24 @@ VOLTAGE_LIMITS = {
     "bias": (-3.5, 3.5),  # V, mean voltage (pitch)
     "split_cycle": (-0.15, 0.15),  # cycle fraction (yaw)
 }
+#: Range of each trim setting (held through a flight; not a control input), in its unit.
+SETTING_LIMITS = {
+    "common_split": (-0.15, 0.15),  # cycle fraction, both motors' first half-cycle lengthened (fore-aft force)
+}
+#: Each motor's first half-cycle, as a fraction of the cycle, stays within this (Flappy's split range +-0.15).
+SIGMA_RANGE = (SIGMA_LO, SIGMA_HI)
 
 
 @dataclasses.dataclass(frozen=True)
 class VoltageCommand(CommandMixin):
-    """The robot's four control inputs (see :data:`VOLTAGE_LIMITS` for ranges and units)."""
+    """The robot's four control inputs (see :data:`VOLTAGE_LIMITS` for ranges and units) and its trim setting
+    ``common_split`` (cycle fraction, :data:`SETTING_LIMITS`; see the module docstring)."""
 
     amplitude: float = 10.0
     differential: float = 0.0
     bias: float = 0.0
     split_cycle: float = 0.0
+    common_split: float = 0.0
 
     def __post_init__(self) -> None:
         self._check_limits("voltage command")
@@ -55,13 +71,14 @@ class VoltageCommand(CommandMixin):
     @staticmethod
     def saturated(**values) -> "VoltageCommand":
         """A command from ``values`` (missing ones at their defaults), each saturated at its limits."""
-        unknown = set(values) - set(VOLTAGE_LIMITS)
+        unknown = set(values) - set(_ALL_LIMITS)
         if unknown:
-            raise ValueError(f"unknown voltage input(s) {sorted(unknown)}; known: {list(VOLTAGE_LIMITS)}")
+            raise ValueError(f"unknown voltage input(s) {sorted(unknown)}; known: {list(_ALL_LIMITS)}")
         vals = {**_VOLTAGE_DEFAULTS, **values}
-        return VoltageCommand(**{n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in VOLTAGE_LIMITS.items()})
+        return VoltageCommand(**{n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in _ALL_LIMITS.items()})
 
     LIMITS = VOLTAGE_LIMITS
+    SETTINGS = SETTING_LIMITS
     UNITS = ("V", "V", "V", "cycle")
     #: Central finite-difference steps of the linear model, in the units above.
     FD_STEPS = (0.2, 0.2, 0.2, 0.01)
@@ -77,6 +94,7 @@ class VoltageCommand(CommandMixin):
 
 
 
+_ALL_LIMITS = types.MappingProxyType({**VOLTAGE_LIMITS, **SETTING_LIMITS})
 #: The default command's inputs by name (the inputs ``saturated`` is not given).
 _VOLTAGE_DEFAULTS = types.MappingProxyType(VoltageCommand().values())  # read-only: shared by every call
 
@@ -84,8 +102,9 @@ _VOLTAGE_DEFAULTS = types.MappingProxyType(VoltageCommand().values())  # read-on
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:
     """(left, right) motor voltages, V, at time ``t`` (s) for ``cmd``, each within the supply limit."""
     tp = t % (1.0 / frequency)
-    return (motor_voltage(cmd.amplitude + cmd.differential, 0.5 - cmd.split_cycle, cmd.bias, frequency, tp, SUPPLY_V),
-            motor_voltage(cmd.amplitude - cmd.differential, 0.5 + cmd.split_cycle, cmd.bias, frequency, tp, SUPPLY_V))
+    c, s = cmd.common_split, cmd.split_cycle
+    return (motor_voltage(cmd.amplitude + cmd.differential, motor_sigma(c - s), cmd.bias, frequency, tp, SUPPLY_V),
+            motor_voltage(cmd.amplitude - cmd.differential, motor_sigma(c + s), cmd.bias, frequency, tp, SUPPLY_V))
 
 
 class VoltageDrive:

@@ -339,7 +339,8 @@ class HoverTask(composer.Task):
         if a.shape != self._lo.shape or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be {len(self.action_names)} finite numbers ({', '.join(self.action_names)}), "
                              f"got {action!r}")
-        cmd = self.command_type.saturated(**dict(zip(self.action_names, a)))
+        # (the trim's settings, such as the robot's common split, stay as the trim set them: not actions)
+        cmd = self.command_type.saturated(**self.trim.command.settings(), **dict(zip(self.action_names, a)))
         self._previous = np.array(cmd.as_tuple())
         self.pattern.command(cmd)
 

@@ -507,8 +507,9 @@ class LQRWeights:
         at 1 rad/s the passive one hovered at RMS 0.71 cm and 4.2 deg against 0.32 cm and 1.7 deg.
         The robot's LQR runs four times a wingbeat (136 Hz; its voltage command takes effect when it is
         written): at twice a wingbeat 6 of the ten randomised robots passed the acceptance as written, and
-        its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 (the most these four inputs reach unless seed 9 passes
-        too: README, randomised vehicles) and 3.4-4.6 cm.  The orbit's settling flight keeps its own weights
+        its gusts reached 4.1-5.4 cm; at 136 Hz 7 of 10 and 3.4-4.6 cm, and 9 of 10 since each robot's hover
+        is levelled by its common split (``orbit.level``; README, randomised vehicles).  The orbit's settling
+        flight keeps its own weights
         (``orbit.SETTLE_LQR``, twice a wingbeat)."""
         base = {"robot": {"rate_rad_s": 1.0, "rate_hz": CONTROL_RATE_HZ}}.get(variant, {})
         return cls(**{**base, **overrides})

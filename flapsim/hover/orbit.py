@@ -58,8 +58,9 @@ import types
 import mujoco
 import numpy as np
 
-__all__ = ["Orbit", "find", "start", "on_orbit", "shifted", "set_state", "place", "PARTS", "SETTLED_M", "SETTLED_M_S",
-           "SETTLE_S", "SETTLE_LQR"]
+__all__ = ["Orbit", "find", "level", "start", "on_orbit", "shifted", "set_state", "place", "PARTS", "SETTLED_M",
+           "SETTLED_M_S", "SETTLE_S", "SETTLE_LQR", "LEVEL_TOL", "LEVEL_MAX_STEP", "YAW_RESERVE",
+           "PITCH_PER_COMMON_SPLIT"]
 
 #: Seconds the free robot flies at its setpoint before its state is kept as the orbit (:func:`find`'s default),
 #: and the LQR weights ``sim.orbit_for`` flies it with (noise-free sensors; the rest as
@@ -76,6 +77,20 @@ SETTLE_LQR = types.MappingProxyType({"velocity_m_s": 0.015, "rate_rad_s": 2.0})
 
 #: The settling flight must end this close to its setpoint (m) and this slow (m/s), or find() refuses it.
 SETTLED_M, SETTLED_M_S = 0.05, 0.10
+
+#: :func:`level` sets a robot's common split when its orbit's mean body pitch is beyond this (rad), and stops
+#: once it is within it.  The nominal robot's orbit is within it (+0.37 deg): its common split stays 0.
+LEVEL_TOL = math.radians(0.5)
+#: The split cycle's range left to the yaw control at trim: the common split and the trim's own split cycle
+#: together stay within 0.15 - YAW_RESERVE of 1/2 (each motor's first half-cycle within Flappy's 0.35-0.65,
+#: flapsim.hover.drive.SIGMA_RANGE, with 0.03 of it to spare either way).
+YAW_RESERVE = 0.03
+#: The first guess of how the orbit's mean body pitch moves with the common split, rad per cycle fraction;
+#: later steps use the secant of the orbits flown.  (Nominal robot, body held at its trim: c = +0.05 moves the
+#: mean fore-aft force by +0.062 of the weight, which a pitch of about -0.062 rad turns vertical.)
+PITCH_PER_COMMON_SPLIT = -1.2
+#: The largest change of the common split from one levelling flight to the next (cycle fraction).
+LEVEL_MAX_STEP = 0.04
 
 #: The parts of the MjData an orbit keeps (besides the native plugin state): everything integration reads.
 PARTS = {"time": mujoco.mjtState.mjSTATE_TIME, "qpos": mujoco.mjtState.mjSTATE_QPOS,
@@ -125,10 +140,12 @@ class Orbit:
         return float(self.plugin[S["t_prev"]])
 
 
-def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0, 0.0, 0.3), progress=None) -> Orbit:
+def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0, 0.0, 0.3), progress=None,
+         start_from: Orbit | None = None) -> Orbit:
     """Fly ``vehicle`` (the robot, native engine) free at ``position`` (m, world) under ``controller`` with
-    noise-free sensors for ``seconds`` (s) from the held-body release at ``trim``, and keep its state at the
-    next reversal.  (The state is periodic only if the closed loop has converged: see :data:`SETTLE_LQR`.)"""
+    noise-free sensors for ``seconds`` (s) from the held-body release at ``trim`` (or, given ``start_from``, from
+    that orbit with ``trim``'s command: :func:`level` continues so), and keep its state at the next reversal.
+    (The state is periodic only if the closed loop has converged: see :data:`SETTLE_LQR`.)"""
     from .control import Sensors, Setpoint
     from .drive import VoltageCommand
     from .wingbeat import update_schedule
@@ -141,10 +158,14 @@ def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0,
     h = m.opt.timestep
     f = trim.command.frequency
     sp = Setpoint(tuple(float(v) for v in position), 0.0)
-    vehicle.reset(trim.command, position=sp.position, rpy=(0.0, trim.body_pitch, 0.0))
-    controller.reset(trim, sp)
-    vehicle.hold(6, f)
-    vehicle.release()
+    if start_from is None:
+        vehicle.reset(trim.command, position=sp.position, rpy=(0.0, trim.body_pitch, 0.0))
+        controller.reset(trim, sp)
+        vehicle.hold(6, f)
+        vehicle.release()
+    else:  # the controller about the orbit it starts on (its attitude), with trim's command
+        start(vehicle, start_from, position=sp.position, command=trim.command)
+        controller.reset(dataclasses.replace(trim, body_pitch=start_from.body_pitch), sp)
     sensors = Sensors.ideal()
     n = int(round(seconds / h))
     per_beat, next_tick = update_schedule(controller.rate_hz, f, vehicle.pattern.phase)  # (as sim.run's)
@@ -152,7 +173,7 @@ def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0,
     pitches = []
     if progress:
         progress(f"orbit: flying the free robot for {seconds:g} s at its setpoint (noise-free sensors, "
-                 f"{type(controller).__name__})")
+                 f"{type(controller).__name__}{', from the orbit before' if start_from is not None else ''})")
     for i in range(n):
         sensors.sample(vehicle.measure())
         if i == 0 or vehicle.pattern.phase >= next_tick:
@@ -192,6 +213,56 @@ def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0,
                          "for a state on its hover motion)")
     return Orbit(parts=parts, plugin=plugin, wings=na.wing_slice(), command=cmd,
                  t0=vehicle.pattern.t0, body_pitch=float(np.mean(pitches)) if pitches else 0.0, seconds=float(seconds))
+
+
+def level(fly, trim, orbit: Orbit, *, tol: float = LEVEL_TOL, max_iter: int = 6, max_step: float = LEVEL_MAX_STEP,
+          progress=None) -> Orbit:
+    """The orbit of ``trim`` with the common split (flapsim.hover.drive) that makes the orbit's mean body pitch
+    zero, to within ``tol`` (rad): ``orbit`` itself if it is within it already.
+
+    ``fly(trim, orbit)`` finds the orbit of a trim, its settling flight starting on ``orbit`` (:func:`find` with
+    its vehicle and controller and ``start_from``; it may raise ValueError when the settling flight does not
+    hover).  The common split is found by the secant method on the orbits' mean pitch (its first step from
+    :data:`PITCH_PER_COMMON_SPLIT`), each step at most ``max_step`` from the orbit it starts on (from the
+    held-body release a step of 0.11 lost seed 1: 41 cm off after 10 s), at most ``max_iter`` orbits, within the
+    range :data:`YAW_RESERVE` leaves; the orbit of least pitch flown is returned.  (A robot whose pitch stops
+    tilt its hover forwards or back hovers level so; nothing in the waveform turns a roll.)"""
+    if abs(orbit.body_pitch) <= tol:
+        return orbit
+    from .drive import SIGMA_RANGE
+
+    half = (SIGMA_RANGE[1] - SIGMA_RANGE[0]) / 2
+    lim = max(0.0, half - abs(orbit.command.split_cycle) - YAW_RESERVE)
+    c0 = float(trim.command.common_split)
+    best, c_prev, th_prev, last = orbit, c0, orbit.body_pitch, orbit
+
+    def clip(c):  # within the range, and at most max_step from the orbit the next flight starts on
+        return min(max(c, c_prev - max_step, -lim), c_prev + max_step, lim)
+
+    c = clip(c0 - th_prev / PITCH_PER_COMMON_SPLIT)
+    for _ in range(max_iter):
+        if c == c_prev:  # at the range's end
+            break
+        if progress:
+            progress(f"orbit: levelling, common split {c:+.4f} (body pitch {math.degrees(th_prev):+.2f} deg at "
+                     f"{c_prev:+.4f})")
+        try:
+            o = fly(dataclasses.replace(trim, command=dataclasses.replace(trim.command, common_split=c)), last)
+        except ValueError as e:
+            if progress:
+                progress(f"orbit: levelling stopped at common split {c:+.4f}: {e}")
+            break
+        if abs(o.body_pitch) < abs(best.body_pitch):
+            best = o
+        if abs(o.body_pitch) <= tol or o.body_pitch == th_prev:
+            break
+        slope = (o.body_pitch - th_prev) / (c - c_prev)
+        c_prev, th_prev, last = c, o.body_pitch, o
+        c = clip(c - th_prev / slope) if slope != 0 else c
+    if progress:
+        progress(f"orbit: level to {math.degrees(best.body_pitch):+.2f} deg mean body pitch at common split "
+                 f"{best.command.common_split:+.4f}")
+    return best
 
 
 def on_orbit(trim, orbit: Orbit):

@@ -102,14 +102,24 @@ def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | 
         lm = linear_for(variant, config, progress)  # (the LQR that flies it there)
         weights = LQRWeights(**orbit_mod.SETTLE_LQR)  # (the settling flight's own: orbit.SETTLE_LQR says why)
         k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": orbit_mod.SETTLE_S, "trim": tr.as_dict(),
-                                                   "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()})
+                                                   "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist(),
+                                                   "level": {"tol": orbit_mod.LEVEL_TOL,
+                                                             "reserve": orbit_mod.YAW_RESERVE,
+                                                             "step": orbit_mod.LEVEL_MAX_STEP,
+                                                             "continued": True}})
         orb = trim_cache.load_orbit(k, vehicle.command_type)
         if orb is None:
+            def fly(trim, start_from=None):
+                return orbit_mod.find(vehicle, trim, LQRHover(lm, weights), seconds=orbit_mod.SETTLE_S,
+                                      progress=progress, start_from=start_from)
+
             try:
-                orb = orbit_mod.find(vehicle, tr, LQRHover(lm, weights), seconds=orbit_mod.SETTLE_S, progress=progress)
+                orb = fly(tr)
             except ValueError as e:  # the settling flight did not hover: start from the held body instead
                 print(f"flapsim: {e}; this robot starts from the held-body release", file=sys.stderr)
                 orb = None
+            if orb is not None:  # a robot whose pitch stops tilt its hover: its common split levels it
+                orb = orbit_mod.level(fly, tr, orb, progress=progress)
             if orb is not None:
                 trim_cache.store_orbit(k, orb)
         elif progress:
@@ -221,6 +231,9 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         rpy[1] += tr.body_pitch  # start_rpy_deg is relative to the trim attitude
         hb.reset(start_cmd, position=sc.start_position, rpy=tuple(rpy), velocity=sc.start_velocity)
     controller.reset(ref, sp)
+    # the trim's settings (the robot's common split) are not control inputs: every command keeps the trim's, so a
+    # controller that builds its commands afresh cannot drop them
+    fixed = ref.command.settings()
     recorder = None
     if rrd is not None:
         from ..viz.recorder import RerunRecorder
@@ -322,6 +335,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 reading = sensors.read(d.time)
                 if reading is not None:
                     cmd = controller.update(reading, sp)
+                    if fixed and cmd.settings() != fixed:
+                        cmd = dataclasses.replace(cmd, **fixed)
                     hb.pattern.command(cmd)
                 com = hb.com()
                 rows_t.append(t)
@@ -421,8 +436,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
         "position_max_m": float(np.max(err[after])) if np.any(after) else None,
         "max_tilt_deg": float(np.max(np.array(rows_tilt)[after])) if np.any(after) else None,
         # the body's own hover attitude over the window (its mean tilt from the vertical: a randomised robot's
-        # mass and stops set it; no choice of the four inputs changes it, see the README), and the largest
-        # tilt about that mean direction: how far the body rocks
+        # stops tilt it, and its common split levels it in pitch where its range allows: see the README), and
+        # the largest tilt about that mean direction: how far the body rocks
         **_attitude_spread(up[after] if np.any(after) else np.zeros((0, 3))),
         "settle_s": settle,
         "settle_band_m": band,

@@ -55,19 +55,24 @@ LIMITS = {
     "pitch_amplitude": (0.2, 0.785),
 }
 
+_NO_SETTINGS = types.MappingProxyType({})
+
 
 class CommandMixin:
     """What every command type shares: adding deltas through its own saturation, and its inputs in order.
 
     A command type is a frozen dataclass with class attributes ``LIMITS`` (input -> (low, high)), ``UNITS``,
-    ``FD_STEPS``, ``TRIM_STEPS``, ``TRIM_MAX_STEP`` and a ``saturated(**values)`` constructor."""
+    ``FD_STEPS``, ``TRIM_STEPS``, ``TRIM_MAX_STEP`` and a ``saturated(**values)`` constructor; optionally
+    ``SETTINGS`` (name -> (low, high)): fields that are not control inputs (the trim sets them and the
+    controllers carry them through :meth:`changed`), checked like the inputs."""
 
     def _check_limits(self, what: str) -> None:
         """Raise ValueError naming the first input outside its range (``what``: "wingbeat", "voltage command")."""
-        for name, (lo, hi) in type(self).LIMITS.items():
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"{what} {name} must lie in [{lo}, {hi}], got {v!r}")
+        for limits in (type(self).LIMITS, getattr(type(self), "SETTINGS", _NO_SETTINGS)):
+            for name, (lo, hi) in limits.items():
+                v = getattr(self, name)
+                if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                    raise ValueError(f"{what} {name} must lie in [{lo}, {hi}], got {v!r}")
 
     def values(self) -> dict:
         """The inputs by name (what ``dataclasses.asdict`` gives, without its deep copy: a controller's output
@@ -80,6 +85,10 @@ class CommandMixin:
         for name, d in deltas.items():
             vals[name] = vals[name] + float(d)
         return type(self).saturated(**vals)
+
+    def settings(self) -> dict:
+        """The trim settings by name (``SETTINGS``: not control inputs; none for the wingbeat command)."""
+        return {n: getattr(self, n) for n in getattr(type(self), "SETTINGS", _NO_SETTINGS)}
 
     def as_tuple(self) -> tuple:
         return tuple(getattr(self, n) for n in type(self).LIMITS)
