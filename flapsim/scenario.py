@@ -13,6 +13,8 @@ A scenario file (``scenarios/*.toml``); every key is optional, units in the name
     hold_beats = 6                # idealised variants: wingbeats flapped with the body held before t = 0 (the
                                   # wake fills); the robot starts on its orbit (flapsim.hover.orbit) instead
     randomize_vehicle = false     # the robot only: draw this vehicle from the build-to-build spread, by seed
+    level_trim = true             # the robot only: level its hover pitch with the waveform's common split
+                                  # (flapsim.hover.orbit.level); false: common split 0, Flappy's waveform as is
     controller_kind = "auto"      # "cascaded"; "lqr": LQR on the linear model from full simulations; "auto"
                                   # (default): lqr on the robot behind its own sensors (both hold 9 of 10
                                   # randomised robots as written over 6 s; the LQR holds them closer, gusts
@@ -164,6 +166,7 @@ class Scenario:
     lqr: dict = dataclasses.field(default_factory=dict)
     sensors: str = "auto"
     randomize_vehicle: bool = False
+    level_trim: bool = True
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     gyro_noise_rad_s: float = 0.0
@@ -213,7 +216,7 @@ class Scenario:
 
 
 _TOP = {"name", "description", "variant", "seconds", "seed", "open_loop", "open_loop_after_s", "rrd_every", "hold_beats",
-        "randomize_vehicle", "start", "setpoint",
+        "randomize_vehicle", "level_trim", "start", "setpoint",
         "controller", "controller_kind", "lqr", "sensors", "wind", "aero", "metrics", "events"}
 CONTROLLER_KINDS = ("auto", "cascaded", "lqr")
 _LQR_RANGES = {f.name: (1e-6, 1000.0) for f in dataclasses.fields(LQRWeights) if f.name != "delay_steps"}
@@ -268,6 +271,10 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
         if data["randomize_vehicle"] and kw.get("variant", "robot") != "robot":
             raise ScenarioError(f"{source}: randomize_vehicle draws robots; variant {kw['variant']!r} has no spread")
         kw["randomize_vehicle"] = data["randomize_vehicle"]
+    if "level_trim" in data:
+        if not isinstance(data["level_trim"], bool):
+            raise ScenarioError(f"{source}: level_trim must be true or false, got {data['level_trim']!r}")
+        kw["level_trim"] = data["level_trim"]
     if "open_loop" in data:
         if not isinstance(data["open_loop"], bool):
             raise ScenarioError(f"{source}: open_loop must be true or false")

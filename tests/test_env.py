@@ -189,3 +189,20 @@ def test_the_robot_task_starts_on_its_orbit_at_t_0():
     np.testing.assert_allclose(env.physics.data.qpos[3:7], v.data.qpos[3:7], atol=1e-3)
     with pytest.raises(ValueError, match="start_on_orbit"):
         fenv.TaskOptions(start_on_orbit=1)
+    with pytest.raises(ValueError, match="level_trim"):
+        fenv.TaskOptions(level_trim="no")
+
+
+def test_the_robot_task_starts_on_the_orbit_its_level_trim_option_names(monkeypatch):
+    """TaskOptions.level_trim goes to the orbit the episode starts on (sim.orbit_for's ``level``)."""
+    from flapsim.hover import sim
+
+    asked = []
+    real = sim.orbit_for
+    monkeypatch.setattr(sim, "orbit_for", lambda *a, **k: (asked.append(k.get("level")), real(*a, **k))[1])
+    for level in (True, False):
+        env = fenv.hover_env(seed=0, options=fenv.TaskOptions(level_trim=level, **{
+            k: 0.0 for k in ("start_position_m", "start_angle_deg", "start_velocity")}), time_limit=0.05)
+        asked.clear()
+        env.reset()
+        assert asked[0] is level, asked  # (the levelled orbit then asks for the one it starts from: False)

@@ -396,6 +396,7 @@ def test_every_shipped_scenario_loads():
         ({"events": [{"t": 1.0, "kind": "push", "velocity_m_s": [0, 0, 0], "force": 1}]}, r"events\[0\]: unknown"),
         ({"wind": {"gust": [1, 0, 0]}}, r"\[wind\]: unknown key"),
         ({"open_loop": "yes"}, "open_loop must be true or false"),
+        ({"level_trim": 1}, "level_trim must be true or false"),
     ],
 )
 def test_bad_scenarios_are_rejected_with_the_key_named(data, words):

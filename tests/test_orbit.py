@@ -355,3 +355,17 @@ def test_a_randomised_robot_whose_pitch_stops_tilt_its_hover_flies_level_on_its_
                         start_from=orb)
     assert undone.command.common_split == 0.0
     assert math.degrees(undone.body_pitch) < -2.0, math.degrees(undone.body_pitch)  # (measured -3.0 deg)
+
+
+def test_level_trim_false_flies_flappys_waveform_as_it_is(found):
+    """``level_trim = false`` in a scenario: the robot starts on its orbit with the common split 0 (the orbit
+    the levelling starts from), tilted by its stops; the default starts it on the levelled one."""
+    import dataclasses
+
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, seconds=0.05)
+    assert sc.level_trim is True
+    flat = sim.run(dataclasses.replace(sc, level_trim=False)).summary["start"]
+    levelled = sim.run(sc).summary["start"]
+    assert flat["common_split"] == 0.0 and flat["body_pitch_deg"] < -2.0, flat  # (measured -3.04 deg)
+    assert levelled["common_split"] < -0.02 and abs(levelled["body_pitch_deg"]) <= math.degrees(orbit.LEVEL_TOL)
+    assert scenario_mod.from_dict({"level_trim": False}, source="t.toml").level_trim is False

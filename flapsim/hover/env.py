@@ -103,6 +103,10 @@ class TaskOptions:
         The robot (default True): each episode starts on the robot's free hover motion
         (:mod:`flapsim.hover.orbit`, moved to t = 0, then offset as above), not from the held-body release;
         ``hold_beats`` then does not apply.  The idealised variants always start from the held-body release.
+    level_trim : bool
+        The robot (default True): start on the orbit levelled by the waveform's common split
+        (:func:`flapsim.hover.orbit.level`; the action keeps the trim's common split); False: the orbit with
+        the common split 0, Flappy's waveform as it is.
     """
 
     setpoint: tuple = (0.0, 0.0, 0.3)
@@ -119,6 +123,7 @@ class TaskOptions:
     hold_beats: int = 6
     randomize_robots: int = 0
     start_on_orbit: bool = True
+    level_trim: bool = True
 
     def __post_init__(self) -> None:
         if len(self.setpoint) != 3 or not all(math.isfinite(float(v)) for v in self.setpoint):
@@ -126,9 +131,9 @@ class TaskOptions:
         for f in dataclasses.fields(self):
             if f.name == "setpoint":
                 continue
-            if f.name == "start_on_orbit":
-                if not isinstance(self.start_on_orbit, bool):
-                    raise ValueError(f"TaskOptions.start_on_orbit must be True or False, got {self.start_on_orbit!r}")
+            if f.name in ("start_on_orbit", "level_trim"):
+                if not isinstance(getattr(self, f.name), bool):
+                    raise ValueError(f"TaskOptions.{f.name} must be True or False, got {getattr(self, f.name)!r}")
                 continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -199,7 +204,7 @@ class HoverTask(composer.Task):
         def orbit_of(seed, _cfg=config or AeroConfig()):
             from .sim import orbit_for
 
-            return orbit_for("robot", _cfg, randomize=seed)
+            return orbit_for("robot", _cfg, randomize=seed, level=self.options.level_trim)
         self._orbit_of = orbit_of
         self.orbit = None  # the episode's start on the orbit (moved to t = 0), or None (held-body release)
         self._nominal = None  # (model address, the nominal values randomize_robot changes)

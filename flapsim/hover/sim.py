@@ -83,49 +83,57 @@ def linear_for(variant: str, config: AeroConfig, progress=None, beats: int = 1, 
     return _LINEAR[key]
 
 
-def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None):
+def orbit_for(variant: str, config: AeroConfig, progress=None, randomize: int | None = None, level: bool = True):
     """The state on the free robot's hover motion that its runs start from (:mod:`flapsim.hover.orbit`), of
-    the robot drawn from seed ``randomize`` if given; found once per process and kept in the trim cache."""
+    the robot drawn from seed ``randomize`` if given; with ``level`` (default) its hover pitch levelled by the
+    waveform's common split (:func:`flapsim.hover.orbit.level`, from the orbit without it), else with the common
+    split 0 (Flappy's waveform as it is).  Found once per process and kept in the trim cache."""
     from . import trim_cache
     from .linear import LQRHover, LQRWeights
 
     from ..coupling import native
 
-    key = (variant, config, randomize)
+    key = (variant, config, randomize, bool(level))
     if key not in _ORBITS and not native.available():  # the orbit is the native engine's state
         if progress:
             progress("orbit: the native engine is not available here; the run starts from the held-body release")
         _ORBITS[key] = None
-    if key not in _ORBITS:
-        vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
-        tr = trim_for(variant, config, progress, randomize=randomize)
-        lm = linear_for(variant, config, progress)  # (the LQR that flies it there)
-        weights = LQRWeights(**orbit_mod.SETTLE_LQR)  # (the settling flight's own: orbit.SETTLE_LQR says why)
-        k = trim_cache.key(vehicle.model, config, {"orbit": True, "seconds": orbit_mod.SETTLE_S, "trim": tr.as_dict(),
-                                                   "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist(),
-                                                   "level": {"tol": orbit_mod.LEVEL_TOL,
-                                                             "reserve": orbit_mod.YAW_RESERVE,
-                                                             "step": orbit_mod.LEVEL_MAX_STEP,
-                                                             "continued": True}})
-        orb = trim_cache.load_orbit(k, vehicle.command_type)
-        if orb is None:
-            def fly(trim, start_from=None):
-                return orbit_mod.find(vehicle, trim, LQRHover(lm, weights), seconds=orbit_mod.SETTLE_S,
-                                      progress=progress, start_from=start_from)
+    if key in _ORBITS:
+        return _ORBITS[key]
+    base = orbit_for(variant, config, progress, randomize, level=False) if level else None
+    if level and base is None:  # no orbit to level: the held-body release
+        _ORBITS[key] = None
+        return None
+    vehicle = Hummingbird(variant, config=config, randomize=randomize, engine="native")
+    tr = trim_for(variant, config, progress, randomize=randomize)
+    lm = linear_for(variant, config, progress)  # (the LQR that flies it there)
+    weights = LQRWeights(**orbit_mod.SETTLE_LQR)  # (the settling flight's own: orbit.SETTLE_LQR says why)
+    settings = {"orbit": True, "seconds": orbit_mod.SETTLE_S, "trim": tr.as_dict(),
+                "lqr": dataclasses.asdict(weights), "linear_A": lm.A.tolist()}
+    if level:
+        settings["level"] = {"tol": orbit_mod.LEVEL_TOL, "reserve": orbit_mod.YAW_RESERVE,
+                             "step": orbit_mod.LEVEL_MAX_STEP, "continued": True}
+    k = trim_cache.key(vehicle.model, config, settings)
+    orb = trim_cache.load_orbit(k, vehicle.command_type)
+    if orb is None:
+        def fly(trim, start_from=None):
+            return orbit_mod.find(vehicle, trim, LQRHover(lm, weights), seconds=orbit_mod.SETTLE_S,
+                                  progress=progress, start_from=start_from)
 
+        if level:  # a robot whose pitch stops tilt its hover: its common split levels it
+            orb = orbit_mod.level(fly, tr, base, progress=progress)
+        else:
             try:
                 orb = fly(tr)
             except ValueError as e:  # the settling flight did not hover: start from the held body instead
                 print(f"flapsim: {e}; this robot starts from the held-body release", file=sys.stderr)
                 orb = None
-            if orb is not None:  # a robot whose pitch stops tilt its hover: its common split levels it
-                orb = orbit_mod.level(fly, tr, orb, progress=progress)
-            if orb is not None:
-                trim_cache.store_orbit(k, orb)
-        elif progress:
-            progress(f"orbit: from the cache ({trim_cache.cache_dir()})")
-        _ORBITS[key] = orb
-    return _ORBITS[key]
+        if orb is not None:
+            trim_cache.store_orbit(k, orb)
+    elif progress:
+        progress(f"orbit: from the cache ({trim_cache.cache_dir()})")
+    _ORBITS[key] = orb
+    return orb
 
 
 def make_controller(scenario, mass: float, progress=None):
@@ -205,7 +213,8 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     drawn = sc.seed if sc.randomize_vehicle else None
     tr = trim_for(sc.variant, cfg, progress=say, randomize=drawn)
     # the robot starts on its free hover motion (flapsim.hover.orbit); the idealised variants from the held body
-    orb = orbit_for(sc.variant, cfg, progress=say, randomize=drawn) if sc.variant == "robot" else None
+    orb = (orbit_for(sc.variant, cfg, progress=say, randomize=drawn, level=sc.level_trim) if sc.variant == "robot"
+           else None)
     wind = sc.wind_function()
     # a recording logs every wing's loads and wake per step from the Python step's arrays: it flies on the
     # Python engine (the same step, bit for bit: tests/test_native.py; but one step at a time, so sampled
