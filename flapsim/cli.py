@@ -449,8 +449,9 @@ def cmd_hover(args) -> int:
     st = s.get("start", {})
     if st.get("from") == "orbit":
         print(f"start: on its free hover motion after {st['settled_s']:g} s of closed-loop flight (amplitude "
-              f"{st['amplitude']:.4f} {unit}, bias {st['bias']:+.4f} {unit}, body pitch {st['body_pitch_deg']:+.2f} deg: "
-              "the controller regulates about these, not the held-body trim above)")
+              f"{st['amplitude']:.4f} {unit}, bias {st['bias']:+.4f} {unit}, body pitch {st['body_pitch_deg']:+.2f} deg"
+              + (f", common split {st['common_split']:+.4f}" if st.get("common_split") else "")
+              + ": the controller regulates about these, not the held-body trim above)")
     elif st:
         print(f"start: released after {st.get('hold_beats')} wingbeats with the body held at the trim")
     if s["position_rms_m"] is None:

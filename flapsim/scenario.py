@@ -274,6 +274,9 @@ def from_dict(data: dict, *, source: str = "scenario") -> Scenario:
     if "level_trim" in data:
         if not isinstance(data["level_trim"], bool):
             raise ScenarioError(f"{source}: level_trim must be true or false, got {data['level_trim']!r}")
+        if kw.get("variant", "robot") != "robot":
+            raise ScenarioError(f"{source}: level_trim levels the robot's orbit; variant {kw['variant']!r} has no "
+                                "common split (it starts from the held body)")
         kw["level_trim"] = data["level_trim"]
     if "open_loop" in data:
         if not isinstance(data["open_loop"], bool):

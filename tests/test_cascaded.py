@@ -97,6 +97,12 @@ def test_given_derivatives_the_allocation_inverts_them_not_the_trims():
     du = c._allocate(big)
     assert du[3] == pytest.approx(0.15)
     np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
+    # a trim with a common split of -0.1: the split saturates where the waveform does, at 0.15 - 0.1
+    c.reset(Trim(VoltageCommand(amplitude=8.66, split_cycle=0.01, common_split=-0.1), 0.0, np.zeros(6), D_own,
+                 0.1221, 2, 0), Setpoint())
+    du = c._allocate(big)
+    assert 0.01 + du[3] == pytest.approx(0.05)
+    np.testing.assert_allclose((D @ du)[:3], big[:3], rtol=1e-12, atol=1e-15)
     for bad in (np.zeros((3, 4)), np.full((4, 4), np.nan), np.zeros((4, 4))):  # shape, NaN, singular
         with pytest.raises(ValueError, match="derivatives"):
             CascadedHover(derivatives=bad)

@@ -314,7 +314,8 @@ def test_a_user_controller_plugs_in():
 
 def test_a_user_controller_that_builds_its_commands_afresh_keeps_the_trims_common_split(monkeypatch):
     """A levelled randomised robot (seed 8: its orbit's common split about -0.04) under a controller that returns
-    VoltageCommand(...) of its own, without the common split: every command the drive gets carries the trim's."""
+    VoltageCommand(...) of its own, without the common split: every command the drive gets carries the trim's,
+    and the run says so once."""
     from flapsim.hover.drive import VoltageCommand, VoltageDrive
 
     class Fresh:
@@ -328,11 +329,13 @@ def test_a_user_controller_that_builds_its_commands_afresh_keeps_the_trims_commo
             return VoltageCommand(amplitude=c.amplitude, differential=c.differential, bias=c.bias,
                                   split_cycle=c.split_cycle)
 
-    seen = []
+    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, seconds=0.1)
+    sim.orbit_for("robot", sc.aero_config(), randomize=8)  # (found before the drive is watched: its settling
+    seen = []                                               # flights command the drive too)
     real = VoltageDrive.command
     monkeypatch.setattr(VoltageDrive, "command", lambda self, cmd: (seen.append(cmd), real(self, cmd))[1])
-    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, seconds=0.1)
-    r = sim.run(sc, controller=Fresh())
+    with pytest.warns(RuntimeWarning, match="trim settings, not control inputs"):  # (said once, not per update)
+        r = sim.run(sc, controller=Fresh())
     c = r.summary["start"]["common_split"]
     assert c < -0.02 and len(seen) >= 10
     assert all(cmd.common_split == c for cmd in seen)

@@ -297,15 +297,17 @@ def _pitch_model(theta0, slope, curve=0.0, fail_beyond=None):
                            body_pitch=theta0 + slope * c + curve * c * c, seconds=10.0)
 
     def fly(trim, start_from):
-        assert start_from.command.common_split in [0.0] + flights  # (each flight starts on an orbit flown)
+        assert start_from is last[0]  # (each flight starts on the orbit flown before it)
         flights.append(trim.command.common_split)
         if fail_beyond is not None and abs(trim.command.common_split) > fail_beyond:
             raise ValueError("after 10 s the robot is 9.0 cm from its setpoint")
-        return make(trim.command)
+        last[0] = make(trim.command)
+        return last[0]
 
     cmd = VoltageCommand(amplitude=8.8, split_cycle=0.02)
     tr = dataclasses.make_dataclass("T", [("command", object)], frozen=True)(cmd)  # (level only carries the trim)
-    return tr, make(cmd), fly, flights
+    last = [make(cmd)]
+    return tr, last[0], fly, flights
 
 
 def test_level_finds_the_common_split_that_zeroes_the_orbits_pitch_by_the_secant_method():
@@ -313,7 +315,7 @@ def test_level_finds_the_common_split_that_zeroes_the_orbits_pitch_by_the_secant
     tolerance in a few flights; an orbit already within it is kept as it is, without a flight."""
     tr, start, fly, flights = _pitch_model(math.radians(-4.0), -0.9, curve=2.0)
     out = orbit.level(fly, tr, start)
-    assert abs(out.body_pitch) <= orbit.LEVEL_TOL and len(flights) <= 6
+    assert abs(out.body_pitch) <= orbit.LEVEL_TOL and len(flights) <= 4  # (of at most 6)
     assert all(abs(b - a) <= orbit.LEVEL_MAX_STEP + 1e-15 for a, b in zip([0.0] + flights, flights))
     c = out.command.common_split
     assert math.radians(-4.0) - 0.9 * c + 2.0 * c * c == pytest.approx(out.body_pitch)

@@ -139,6 +139,11 @@ def test_the_common_split_lengthens_both_motors_first_half_cycle_within_flappys_
         with pytest.raises(ValueError, match="common_split"):
             VoltageCommand(common_split=bad)
     assert VoltageCommand.saturated(common_split=0.4).common_split == 0.15
+    # the output stage saturates the split where both motors' half-cycles stay unclipped: +-(0.15 - |c|)
+    sat = VoltageCommand(amplitude=10.0, common_split=-0.1).changed(split_cycle=0.12)
+    assert sat.split_cycle == pytest.approx(0.05) and sat.input_range("split_cycle") == pytest.approx((-0.05, 0.05))
+    assert _trough(sat, 0) == pytest.approx(0.5 - 0.1 - 0.05, abs=1e-4)  # (0.35: at the range's end, not past it)
+    assert VoltageCommand().input_range("split_cycle") == (-0.15, 0.15)
     # a setting, not a control input: the controllers' changes carry it, the inputs' tuple leaves it out
     assert c.changed(amplitude=0.5).common_split == 0.08
     assert len(c.as_tuple()) == 4 and c.settings() == {"common_split": 0.08}

@@ -525,7 +525,7 @@ class CascadedHover:
         cross-coupling it was to cancel in roll and pitch, and seeds 0 and 2 tumbled)."""
         du = self._alloc @ wanted
         c = self.trim.command
-        lo, hi = type(c).LIMITS["split_cycle"]
+        lo, hi = c.input_range("split_cycle")  # (the robot's: narrowed by its trim's common split)
         raw = c.split_cycle + du[3]
         if raw < lo or raw > hi:  # (not a comparison of the clipped delta: that differs from du[3] at round-off)
             split = min(max(raw, lo), hi) - c.split_cycle

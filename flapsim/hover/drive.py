@@ -14,7 +14,7 @@ pitch are not commanded: they come out of the motor, spring and wing dynamics.
 One setting goes beyond Flappy's waveform: a split cycle common to both motors, ``common_split`` c, so that
 sigma = 1/2 + c -/+ split, each motor's sigma kept within Flappy's 0.35-0.65 (:data:`SIGMA_RANGE`, what its
 +-0.15 split range gives).  It moves the stroke-averaged force fore and aft (on the nominal robot, body held
-at its trim, c = +0.05 moves it by +0.062 of the weight, forwards along body x; README, "Hover"), which turns
+at its trim, c = +0.05 moves it by +0.062 of the weight along world +x; README, "Hover"), which turns
 the body's hover pitch: the robot's trim sets it, once per robot, so that a robot whose pitch stops tilt its
 hover flies level (:func:`flapsim.hover.orbit.level`).  It is a trim setting, not a control input: the
 controllers and the dm_env action leave it where the trim put it.
@@ -29,7 +29,7 @@ from ..kinematics import SIGMA_HI, SIGMA_LO, motor_sigma, motor_voltage
 from .wingbeat import CommandMixin
 
 __all__ = ["VoltageCommand", "VOLTAGE_LIMITS", "SETTING_LIMITS", "SIGMA_RANGE", "SUPPLY_V", "FREQUENCY_HZ",
-           "CONTROL_RATE_HZ", "waveform", "VoltageDrive"]
+           "CONTROL_RATE_HZ", "waveform", "split_range", "VoltageDrive"]
 
 #: The motors' supply limit, V (Flappy clips each motor's voltage to +-18 V).
 SUPPLY_V = 18.0
@@ -73,9 +73,17 @@ class VoltageCommand(CommandMixin):
         """A command from ``values`` (missing ones at their defaults), each saturated at its limits."""
         unknown = set(values) - set(_ALL_LIMITS)
         if unknown:
-            raise ValueError(f"unknown voltage input(s) {sorted(unknown)}; known: {list(_ALL_LIMITS)}")
+            raise ValueError(f"unknown voltage input(s) or setting(s) {sorted(unknown)}; known: {list(_ALL_LIMITS)}")
         vals = {**_VOLTAGE_DEFAULTS, **values}
-        return VoltageCommand(**{n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in _ALL_LIMITS.items()})
+        vals = {n: min(max(float(vals[n]), lo), hi) for n, (lo, hi) in _ALL_LIMITS.items()}
+        lo, hi = split_range(vals["common_split"])
+        vals["split_cycle"] = min(max(vals["split_cycle"], lo), hi)
+        return VoltageCommand(**vals)
+
+    def input_range(self, name: str) -> tuple[float, float]:
+        """The range the waveform gives input ``name`` with this command's settings: :data:`VOLTAGE_LIMITS`, the
+        split cycle's narrowed by the common split (:func:`split_range`)."""
+        return split_range(self.common_split) if name == "split_cycle" else VOLTAGE_LIMITS[name]
 
     LIMITS = VOLTAGE_LIMITS
     SETTINGS = SETTING_LIMITS
@@ -97,6 +105,15 @@ class VoltageCommand(CommandMixin):
 _ALL_LIMITS = types.MappingProxyType({**VOLTAGE_LIMITS, **SETTING_LIMITS})
 #: The default command's inputs by name (the inputs ``saturated`` is not given).
 _VOLTAGE_DEFAULTS = types.MappingProxyType(VoltageCommand().values())  # read-only: shared by every call
+
+
+def split_range(common_split: float) -> tuple[float, float]:
+    """The split cycle's range (cycle fraction) over which both motors' first half-cycles, 1/2 + common_split -/+
+    split, stay within :data:`SIGMA_RANGE`: +-(0.15 - |common_split|).  Beyond it one motor's half-cycle is held
+    at its end, and the split's yaw authority halves; the output stage (:meth:`VoltageCommand.saturated`, so
+    ``changed``) and the cascaded allocation saturate it here."""
+    half = VOLTAGE_LIMITS["split_cycle"][1] - abs(float(common_split))  # (SIGMA_RANGE is 1/2 +- 0.15)
+    return -max(half, 0.0), max(half, 0.0)
 
 
 def waveform(cmd: VoltageCommand, t: float, frequency: float = FREQUENCY_HZ) -> tuple[float, float]:

@@ -98,7 +98,9 @@ class TaskOptions:
         trim).
     randomize_robots : int
         0 (default): the nominal robot.  N > 0: each episode flies one of N robots drawn from the build-to-build
-        spread (seeds 0 to N-1; the robot variant only), each from its own trim.
+        spread (seeds 0 to N-1; the robot variant only), each from its own trim.  A robot's first episode in a
+        process solves its trim and its orbit (with ``level_trim``, up to 7 settling flights of 10 s simulated);
+        both are cached on disk after that.
     start_on_orbit : bool
         The robot (default True): each episode starts on the robot's free hover motion
         (:mod:`flapsim.hover.orbit`, moved to t = 0, then offset as above), not from the held-body release;

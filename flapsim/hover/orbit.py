@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import types
 
 import mujoco
@@ -81,9 +82,10 @@ SETTLED_M, SETTLED_M_S = 0.05, 0.10
 #: :func:`level` sets a robot's common split when its orbit's mean body pitch is beyond this (rad), and stops
 #: once it is within it.  The nominal robot's orbit is within it (+0.37 deg): its common split stays 0.
 LEVEL_TOL = math.radians(0.5)
-#: The split cycle's range left to the yaw control at trim: the common split and the trim's own split cycle
-#: together stay within 0.15 - YAW_RESERVE of 1/2 (each motor's first half-cycle within Flappy's 0.35-0.65,
-#: flapsim.hover.drive.SIGMA_RANGE, with 0.03 of it to spare either way).
+#: The split cycle's range left to the yaw control: the common split and the split cycle of the orbit without
+#: it (c = 0) together stay within 0.15 - YAW_RESERVE of 1/2 (each motor's first half-cycle within Flappy's
+#: 0.35-0.65, flapsim.hover.drive.SIGMA_RANGE, with 0.03 of it to spare either way; in flight the split's own
+#: range narrows to +-(0.15 - |c|): drive.split_range).
 YAW_RESERVE = 0.03
 #: The first guess of how the orbit's mean body pitch moves with the common split, rad per cycle fraction;
 #: later steps use the secant of the orbits flown.  (Nominal robot, body held at its trim: c = +0.05 moves the
@@ -225,7 +227,8 @@ def level(fly, trim, orbit: Orbit, *, tol: float = LEVEL_TOL, max_iter: int = 6,
     hover).  The common split is found by the secant method on the orbits' mean pitch (its first step from
     :data:`PITCH_PER_COMMON_SPLIT`), each step at most ``max_step`` from the orbit it starts on (from the
     held-body release a step of 0.11 lost seed 1: 41 cm off after 10 s), at most ``max_iter`` orbits, within the
-    range :data:`YAW_RESERVE` leaves; the orbit of least pitch flown is returned.  (A robot whose pitch stops
+    range :data:`YAW_RESERVE` leaves with ``orbit``'s split cycle; the orbit of least pitch flown is returned
+    (a flight that fails, ValueError or FloatingPointError, ends the search, said on stderr).  (A robot whose pitch stops
     tilt its hover forwards or back hovers level so; nothing in the waveform turns a roll.)"""
     if abs(orbit.body_pitch) <= tol:
         return orbit
@@ -248,9 +251,9 @@ def level(fly, trim, orbit: Orbit, *, tol: float = LEVEL_TOL, max_iter: int = 6,
                      f"{c_prev:+.4f})")
         try:
             o = fly(dataclasses.replace(trim, command=dataclasses.replace(trim.command, common_split=c)), last)
-        except ValueError as e:
-            if progress:
-                progress(f"orbit: levelling stopped at common split {c:+.4f}: {e}")
+        except (ValueError, FloatingPointError) as e:  # (a flight that left its hover, or diverged)
+            print(f"flapsim: levelling stopped at common split {c:+.4f} ({e}); the robot keeps the orbit at "
+                  f"{best.command.common_split:+.4f}", file=sys.stderr)
             break
         if abs(o.body_pitch) < abs(best.body_pitch):
             best = o

@@ -6,6 +6,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 
 import mujoco
 import numpy as np
@@ -242,7 +243,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
     controller.reset(ref, sp)
     # the trim's settings (the robot's common split) are not control inputs: every command keeps the trim's, so a
     # controller that builds its commands afresh cannot drop them
-    fixed = ref.command.settings()
+    fixed, overridden = ref.command.settings(), False
     recorder = None
     if rrd is not None:
         from ..viz.recorder import RerunRecorder
@@ -345,7 +346,12 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 if reading is not None:
                     cmd = controller.update(reading, sp)
                     if fixed and cmd.settings() != fixed:
-                        cmd = dataclasses.replace(cmd, **fixed)
+                        if not overridden:
+                            warnings.warn(f"flapsim: the controller's command has the settings {cmd.settings()}; the "
+                                          f"trim's {fixed} are kept (trim settings, not control inputs)",
+                                          RuntimeWarning, stacklevel=2)
+                            overridden = True
+                        cmd = type(cmd).saturated(**{**cmd.values(), **fixed})
                     hb.pattern.command(cmd)
                 com = hb.com()
                 rows_t.append(t)

@@ -86,6 +86,10 @@ class CommandMixin:
             vals[name] = vals[name] + float(d)
         return type(self).saturated(**vals)
 
+    def input_range(self, name: str) -> tuple[float, float]:
+        """The range of input ``name`` with this command's settings (``LIMITS``, unless a setting narrows it)."""
+        return type(self).LIMITS[name]
+
     def settings(self) -> dict:
         """The trim settings by name (``SETTINGS``: not control inputs; none for the wingbeat command)."""
         return {n: getattr(self, n) for n in getattr(type(self), "SETTINGS", _NO_SETTINGS)}
