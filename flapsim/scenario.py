@@ -187,7 +187,7 @@ class Scenario:
         sensors, cascaded otherwise).  On the robot, each randomised robot on its levelled orbit, both
         controllers pass the acceptance as written on 9 of 10 over 6 s and over 30 s; the LQR holds them closer
         (hover RMS 0.40-0.51 cm against 0.49-1.09 cm, gusts within 3.4-4.6 cm against 5.7-8.9 cm), the cascaded
-        controller with more room in tilt (seed 1: 2.8 deg against 4.9) (README, "Hover")."""
+        controller rocking them a little less (1.8-2.7 deg against 1.9-2.8) (README, "Hover")."""
         if self.controller_kind != "auto":
             return self.controller_kind
         return "lqr" if self.variant == "robot" and self.sensor_kind == "robot" else "cascaded"

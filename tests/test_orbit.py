@@ -1,6 +1,7 @@
 """The robot's start on its free hover motion (flapsim.hover.orbit): against the held-body release, across
 engines, under rigid motions, through the cache."""
 
+import dataclasses
 import math
 
 import mujoco
@@ -157,8 +158,6 @@ def test_orbit_refuses_what_it_cannot_start(found):
 
 
 def test_a_robot_run_starts_on_the_orbit_and_says_so():
-    import dataclasses
-
     sc = scenario_mod.load("tilt")
     s = sim.run(sc, seconds=0.2).summary
     assert s["start"]["from"] == "orbit"
@@ -191,8 +190,6 @@ def frozen_growth(found):
     """The open_loop scenario with the orbit's command frozen from the start (open_loop_after_s = 0), and the
     unstable longitudinal modes of the linear models identified from the orbit (over three wingbeats) and from
     held-body releases."""
-    import dataclasses
-
     sc = dataclasses.replace(scenario_mod.load("open_loop"), open_loop_after_s=0.0)
     g = sim.run(sc).summary["open_loop_growth"]
     lon = ("x", "z", "vx", "vz", "pitch", "q")
@@ -254,8 +251,6 @@ def test_a_shifted_orbit_flies_the_same_motion_from_another_clock(found):
 
 
 def dataclasses_replace(obj, **kw):
-    import dataclasses
-
     return dataclasses.replace(obj, **kw)
 
 
@@ -285,8 +280,6 @@ def test_a_randomised_robot_that_needs_yaw_trim_settles_with_its_heading_held(fo
 def _pitch_model(theta0, slope, curve=0.0, fail_beyond=None):
     """A stand-in for orbit.find: an orbit whose mean body pitch is theta0 + slope c + curve c^2 (rad) for the
     trim's common split c, counting the flights (ValueError beyond ``fail_beyond``, as an unsettled flight)."""
-    import dataclasses
-
     from flapsim.hover.drive import VoltageCommand
 
     flights = []
@@ -342,8 +335,6 @@ def test_a_randomised_robot_whose_pitch_stops_tilt_its_hover_flies_level_on_its_
     orbit is levelled (within LEVEL_TOL) by a common split of about -0.04.  Flown from that orbit with the common
     split back at 0 (a settling flight as find's), it returns to about -3 deg: the split, not the search, levels
     it."""
-    import dataclasses
-
     from flapsim.hover.linear import LQRHover, LQRWeights
 
     cfg = found[0]
@@ -362,8 +353,6 @@ def test_a_randomised_robot_whose_pitch_stops_tilt_its_hover_flies_level_on_its_
 def test_level_trim_false_flies_flappys_waveform_as_it_is(found):
     """``level_trim = false`` in a scenario: the robot starts on its orbit with the common split 0 (the orbit
     the levelling starts from), tilted by its stops; the default starts it on the levelled one."""
-    import dataclasses
-
     sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, seconds=0.05)
     assert sc.level_trim is True
     flat = sim.run(dataclasses.replace(sc, level_trim=False)).summary["start"]

@@ -232,10 +232,10 @@ def level(fly, trim, orbit: Orbit, *, tol: float = LEVEL_TOL, max_iter: int = 6,
     tilt its hover forwards or back hovers level so; nothing in the waveform turns a roll.)"""
     if abs(orbit.body_pitch) <= tol:
         return orbit
-    from .drive import SIGMA_RANGE
+    from .drive import split_range
 
-    half = (SIGMA_RANGE[1] - SIGMA_RANGE[0]) / 2
-    lim = max(0.0, half - abs(orbit.command.split_cycle) - YAW_RESERVE)
+    # |c| + |split| <= 0.15 is symmetric in the two: the common split's room is the split's range at c = split
+    lim = max(0.0, split_range(orbit.command.split_cycle)[1] - YAW_RESERVE)
     c0 = float(trim.command.common_split)
     best, c_prev, th_prev, last = orbit, c0, orbit.body_pitch, orbit
 
