@@ -134,7 +134,7 @@ def test_the_next_due_time_after_a_sample_is_what_the_sensors_say_once_it_is_in(
         t, changes = 0.0, 0
         while t < 0.12:
             predicted = s.next_due(now=t)
-            held = (s._mocap, s._gyro, None if s._q_est is None else s._q_est.copy())
+            held = (s._mocap, s._gyro, s._q_est)
             s._sampled(Measurement(t, np.zeros(3), np.array([1.0, 0, 0, 0]), np.ones(3), np.zeros(3)))
             assert s.next_due() == predicted, (rates, t)
             changes += held[0] is not s._mocap or held[1] is not s._gyro
@@ -195,3 +195,46 @@ def test_a_push_at_the_start_is_part_of_the_release_on_the_native_step():
     a, b = sim.run(sc, seconds=0.05), sim.run(pushed, seconds=0.05)
     dx = b.position[-1, 0] - a.position[-1, 0]
     assert dx == pytest.approx(0.3 * (b.t[-1] - b.t[0]), rel=0.3), dx
+
+
+def test_the_estimators_quaternion_arithmetic_is_mujocos():
+    """The IMU-rate estimator multiplies quaternions in Python floats (8,000 samples a 6 s flight, without a call
+    into MuJoCo each): its product and axis-angle quaternion against MuJoCo's own, on random rotations."""
+    from flapsim.hover.control import _axis_angle, _axis_angle_quat, _normalised, _quat_mul
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        a, b = rng.normal(size=4), rng.normal(size=4)
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        ref = np.zeros(4)
+        mujoco.mju_mulQuat(ref, a, b)
+        np.testing.assert_allclose(_quat_mul(tuple(a), tuple(b)), ref, rtol=0, atol=1e-15)
+        v = rng.normal(size=3) * 10.0 ** rng.uniform(-7, 0)
+        axis, angle = _axis_angle(*v)
+        assert angle == pytest.approx(np.linalg.norm(v), rel=1e-15)
+        ref = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(ref, v / np.linalg.norm(v), float(np.linalg.norm(v)))
+        np.testing.assert_allclose(_axis_angle_quat(axis, angle), ref, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(_normalised(tuple(3.0 * a)), a, rtol=0, atol=1e-15)
+    assert _axis_angle_quat(*_axis_angle(0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
+
+
+def test_a_vehicles_readout_is_its_measurement():
+    """The runner's float readout (Sensors.take) reads what measure() does (Sensors.sample)."""
+    from flapsim.hover.drive import VoltageCommand
+    from flapsim.hover.vehicle import Hummingbird
+
+    v = Hummingbird("robot", engine="python")
+    v.reset(VoltageCommand(amplitude=8.8), position=(0.1, -0.2, 0.3), rpy=(0.1, 0.2, 0.3))
+    for _ in range(30):
+        v.step()
+    m, (t, pos, quat, gyro) = v.measure(), v.readout()
+    assert t == m.t
+    np.testing.assert_array_equal(pos, m.position)
+    np.testing.assert_array_equal(quat, m.quaternion)
+    np.testing.assert_array_equal(gyro, m.gyro)
+    assert np.linalg.norm(m.gyro) > 0  # (a moving body: the comparison is not of zeros)
+    a, b = Sensors.robot(seed=4), Sensors.robot(seed=4)
+    a.sample(m, steps=3)
+    b.take(t, pos, quat, gyro, 3)
+    assert a._win[-1] == b._win[-1] and a._sum == b._sum

@@ -103,9 +103,10 @@ class Sensors:
         self.gyro_bias = np.asarray(gyro_bias, dtype=float)
         if self.gyro_bias.shape != (3,) or not np.all(np.isfinite(self.gyro_bias)):
             raise ValueError(f"sensors gyro_bias must be three finite rates, rad/s, got {gyro_bias!r}")
+        self.gyro_bias_values = tuple(self.gyro_bias.tolist())
         self.rng = np.random.default_rng(seed)
         self._win = collections.deque()
-        self._sum = np.zeros(10)  # position 3, quaternion 4, gyro 3 (each sample times its steps)
+        self._sum = [0.0] * 10  # position 3, quaternion 4, gyro 3 (each sample times its steps)
         self._count = 0  # steps in the window
         self._filled = False
         self._queue = collections.deque()
@@ -142,21 +143,33 @@ class Sensors:
 
         A native run flies whole stretches between the sensors' own sample times (:meth:`next_due`), in which the
         held samples do not change: the one measurement then counts ``steps`` times in the window's mean."""
+        self.take(m.t, m.position.tolist(), m.quaternion.tolist(), m.gyro.tolist(), int(steps))
+
+    def take(self, t: float, pos, quat, gyro, w: int = 1) -> None:
+        """:meth:`sample` on plain floats: time (s), position (3, m), quaternion (4), gyro (3, rad/s) as
+        sequences, standing for ``w`` steps (as :meth:`flapsim.hover.vehicle.Hummingbird.readout` gives them).
+        A native 6 s flight takes some eight thousand samples; on ten floats, Python's arithmetic costs a fraction
+        of numpy's per-call overhead (the same operations in the same order: the same bits as on arrays)."""
         if self.mocap_rate_hz is not None or self.imu_rate_hz is not None:
-            m = self._sampled(m)
-        q = m.quaternion
-        if self._win and float(q @ self._win[-1][1][3:7]) < 0.0:
-            q = -q  # keep the quaternions of the window in one hemisphere, so that their mean is meaningful
-        v = np.concatenate([m.position, q, m.gyro])
-        w = int(steps)
-        if self._win and m.t - self._win[0][0] >= self.window * (1 - 1e-6) - 2e-4:
+            pos, quat, gyro = self._sampled_values(t, pos, quat, gyro)
+        win = self._win
+        if win:
+            prev = win[-1][1]
+            if quat[0] * prev[3] + quat[1] * prev[4] + quat[2] * prev[5] + quat[3] * prev[6] < 0.0:
+                # keep the quaternions of the window in one hemisphere, so that their mean is meaningful
+                quat = (-quat[0], -quat[1], -quat[2], -quat[3])
+        v = (*pos, *quat, *gyro)
+        if win and t - win[0][0] >= self.window * (1 - 1e-6) - 2e-4:
             self._filled = True  # the window has spanned its whole width once
-        self._win.append((m.t, v, w))
-        self._sum += v * w
+        win.append((t, v, w))
+        acc = self._sum
+        for j in range(10):
+            acc[j] += v[j] * w
         self._count += w
-        while self._win and self._win[0][0] < m.t - self.window + 1e-12:
-            _, v0, w0 = self._win.popleft()
-            self._sum -= v0 * w0
+        while win and win[0][0] < t - self.window + 1e-12:
+            _, v0, w0 = win.popleft()
+            for j in range(10):
+                acc[j] -= v0[j] * w0
             self._count -= w0
 
     def next_due(self, now: float | None = None) -> float | None:
@@ -193,58 +206,70 @@ class Sensors:
         Flappy's sensor fusion): it integrates the gyro sample it holds over the time it held it and corrects
         towards each motion-capture sample as it arrives.  Between samples nothing changes, so a runner that
         samples once per stretch between the due times (:meth:`next_due`) reads what a per-step one does."""
-        rng, t = self.rng, m.t
-        pos, quat, gyro = m.position, m.quaternion, m.gyro
+        pos, quat, gyro = self._sampled_values(m.t, m.position.tolist(), m.quaternion.tolist(), m.gyro.tolist())
+        return Measurement(m.t, np.array(pos, dtype=float), np.array(quat, dtype=float), np.array(gyro, dtype=float),
+                           m.accelerometer)
+
+    def _sampled_values(self, t: float, pos, quat, gyro):
+        """:meth:`_sampled` on plain floats: (position, quaternion, gyro) as tuples."""
+        rng = self.rng
+        quat_true = quat
         estimating = self.mocap_delay > 0 and self.mocap_rate_hz is not None
         arrived = []
         if self.mocap_rate_hz is not None:
             taken, after = _schedule(self._next_mocap, self.mocap_rate_hz, t)
             if taken:
-                p = pos + (rng.normal(0.0, self.position_noise, 3) if self.position_noise else 0.0)
-                qn = quat
+                p = tuple(pos)
+                if self.position_noise:
+                    nx, ny, nz = rng.normal(0.0, self.position_noise, 3).tolist()
+                    p = (p[0] + nx, p[1] + ny, p[2] + nz)
+                qn = tuple(quat)
                 if self.attitude_noise:
-                    dq = np.zeros(4)
-                    mujoco.mju_axisAngle2Quat(dq, *(_axis_angle(rng.normal(0.0, self.attitude_noise, 3))))
-                    qn = np.zeros(4)
-                    mujoco.mju_mulQuat(qn, quat, dq)
+                    axis, angle = _axis_angle(*rng.normal(0.0, self.attitude_noise, 3).tolist())
+                    qn = _quat_mul(qn, _axis_angle_quat(axis, angle))
                 self._mocap_line.append((t, p, qn))
                 self._next_mocap = after
             while self._mocap_line and self._mocap_line[0][0] <= t - self.mocap_delay + _tol(self.mocap_rate_hz):
                 ts, p, qn = self._mocap_line.popleft()
                 self._mocap = (p, qn)
                 arrived.append((ts, qn))
-            pos, quat = self._mocap if self._mocap is not None else (pos, quat)
+            if self._mocap is not None:
+                pos, quat = self._mocap
         if self.imu_rate_hz is not None:
             taken, after = _schedule(self._next_imu, self.imu_rate_hz, t, force=self._gyro is None)
             if taken:
                 if estimating:
-                    self._propagate(t, m.quaternion)  # with the sample held until now
-                self._gyro = gyro + self.gyro_bias + (rng.normal(0.0, self.gyro_noise, 3) if self.gyro_noise else 0.0)
+                    self._propagate(t, quat_true)  # with the sample held until now
+                b = self.gyro_bias_values
+                g = (gyro[0] + b[0], gyro[1] + b[1], gyro[2] + b[2])
+                if self.gyro_noise:
+                    nx, ny, nz = rng.normal(0.0, self.gyro_noise, 3).tolist()
+                    g = (g[0] + nx, g[1] + ny, g[2] + nz)
+                self._gyro = g
                 self._next_imu = after
             gyro = self._gyro
         if estimating:
             if self.imu_rate_hz is None:  # a gyro read every step: the estimate moves every step
-                self._propagate(t, m.quaternion)
-                self._gyro = gyro
+                self._propagate(t, quat_true)
+                self._gyro = tuple(gyro)
             for ts, qm in arrived:
                 self._correct(ts, qm)
-            quat = self._q_est.copy()
-        return Measurement(t, pos, quat, gyro, m.accelerometer)
+            quat = self._q_est
+        return tuple(pos), tuple(quat), tuple(gyro)
 
     def _propagate(self, t, q_start):
         """The estimate carried to time t by the gyro sample held since the last IMU sample (started from the
         true attitude ``q_start`` at the first); kept in the history the late samples are compared with."""
         if self._q_est is None:
-            self._q_est = np.array(q_start, dtype=float)
+            self._q_est = tuple(float(x) for x in q_start)
         elif self._gyro is not None and t > self._t_prev:
-            dq = np.zeros(4)
-            mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self._gyro * (t - self._t_prev)))
-            q = np.zeros(4)
-            mujoco.mju_mulQuat(q, self._q_est, dq)
-            self._q_est = q / math.sqrt(q.dot(q))  # (np.linalg.norm's own arithmetic, without its overhead)
+            dt = t - self._t_prev
+            g = self._gyro
+            axis, angle = _axis_angle(g[0] * dt, g[1] * dt, g[2] * dt)
+            self._q_est = _normalised(_quat_mul(self._q_est, _axis_angle_quat(axis, angle)))
         self._t_prev = t
         hist = self._q_hist
-        hist.append((t, self._q_est.copy()))
+        hist.append((t, self._q_est))
         while hist and hist[0][0] < t - self.mocap_delay - 0.02:
             hist.popleft()
 
@@ -262,15 +287,13 @@ class Sensors:
                 break
         err = np.zeros(3)
         inv = np.zeros(4)
-        mujoco.mju_negQuat(inv, then)
-        qe = np.zeros(4)
-        mujoco.mju_mulQuat(qe, inv, qm)
+        mujoco.mju_negQuat(inv, np.array(then))
+        qe = np.array(_quat_mul(tuple(inv.tolist()), tuple(qm)))
         mujoco.mju_quat2Vel(err, qe, 1.0)  # body-frame rotation from the estimate then to the sample
-        dq = np.zeros(4)
-        mujoco.mju_axisAngle2Quat(dq, *_axis_angle(self.ESTIMATOR_GAIN * err))
-        q = np.zeros(4)
-        mujoco.mju_mulQuat(q, self._q_est, dq)
-        self._q_est = q / math.sqrt(q.dot(q))
+        k = self.ESTIMATOR_GAIN
+        ex, ey, ez = err.tolist()
+        axis, angle = _axis_angle(k * ex, k * ey, k * ez)
+        self._q_est = _normalised(_quat_mul(self._q_est, _axis_angle_quat(axis, angle)))
 
     def read(self, t: float) -> Reading | None:
         """The reading due at time ``t`` (the window's mean, ``delay`` old), or None yet.
@@ -279,9 +302,9 @@ class Sensors:
         would pass the in-beat rocking straight to the controller).
         """
         if self._filled:
-            mean = self._sum / self._count
-            pos, gyro = mean[:3].copy(), mean[7:].copy()
-            R = _quat_to_matrix(mean[3:7])  # the normalised mean quaternion: the window's mean attitude
+            mean = [x / self._count for x in self._sum]
+            pos, gyro = np.array(mean[:3]), np.array(mean[7:])
+            R = _quat_to_matrix(np.array(mean[3:7]))  # the normalised mean quaternion: the window's mean attitude
             rng = self.rng
             sampled = self.mocap_rate_hz is not None or self.imu_rate_hz is not None  # noise added at sampling
             if self.position_noise and not sampled:
@@ -330,10 +353,36 @@ def _schedule(due: float, rate_hz: float, t: float, force: bool = False) -> tupl
     return False, due
 
 
-def _axis_angle(v):
-    """(axis, angle) of a rotation vector (any axis for a zero rotation)."""
-    a = math.sqrt(float(v.dot(v)))  # (np.linalg.norm's own arithmetic for a vector, without its overhead)
-    return (v / a if a > 0 else np.array([1.0, 0.0, 0.0])), a
+def _axis_angle(x: float, y: float, z: float):
+    """(axis, angle) of the rotation vector (x, y, z) (any axis for a zero rotation)."""
+    a = math.sqrt(x * x + y * y + z * z)
+    return ((x / a, y / a, z / a) if a > 0 else (1.0, 0.0, 0.0)), a
+
+
+def _axis_angle_quat(axis, angle: float):
+    """The unit quaternion (w, x, y, z) of a rotation by ``angle`` (rad) about the unit ``axis``: what
+    ``mujoco.mju_axisAngle2Quat`` gives, to the bit, without a call into MuJoCo per IMU sample."""
+    if angle == 0:
+        return 1.0, 0.0, 0.0, 0.0
+    s = math.sin(angle * 0.5)
+    return math.cos(angle * 0.5), axis[0] * s, axis[1] * s, axis[2] * s
+
+
+def _quat_mul(a, b):
+    """The quaternion product a b (w, x, y, z), as ``mujoco.mju_mulQuat``; its terms are summed in the order of
+    MuJoCo's AVX build (x86-64), pairwise, so that results there are unchanged to the bit (elsewhere they differ
+    from MuJoCo's by round-off)."""
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return ((a0 * b0 - a1 * b1) + (-(a2 * b2) - a3 * b3),
+            (a0 * b1 + a1 * b0) + (a2 * b3 - a3 * b2),
+            (a0 * b2 - a1 * b3) + (a2 * b0 + a3 * b1),
+            (a0 * b3 + a1 * b2) + (a3 * b0 - a2 * b1))
+
+
+def _normalised(q):
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return q[0] / n, q[1] / n, q[2] / n, q[3] / n
 
 
 def _quat_to_matrix(q):

@@ -177,7 +177,7 @@ def find(vehicle, trim, controller, *, seconds: float = SETTLE_S, position=(0.0,
         progress(f"orbit: flying the free robot for {seconds:g} s at its setpoint (noise-free sensors, "
                  f"{type(controller).__name__}{', from the orbit before' if start_from is not None else ''})")
     for i in range(n):
-        sensors.sample(vehicle.measure())
+        sensors.take(*vehicle.readout())
         if i == 0 or vehicle.pattern.phase >= next_tick:
             if i:
                 next_tick += 1.0 / per_beat

@@ -336,7 +336,7 @@ def run(scenario, *, seconds: float | None = None, controller=None, rrd=None, pr
                 if ev_i < len(events):
                     due.append(t0 + events[ev_i]["t"])
                 k = max(1, min([n - i] + [math.ceil((u - d.time) / h - 1e-6) for u in due]))
-            sensors.sample(hb.measure(), steps=k)
+            sensors.take(*hb.readout(), k)
             tick = i == 0 or hb.pattern.phase >= next_tick
             if tick:
                 if i:

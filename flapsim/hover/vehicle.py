@@ -265,6 +265,7 @@ class Hummingbird:
         self._motors = np.array([m.actuator(f"motor_{side}").id for side in SIDES]) if self.servos is None else None
         limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in kinds]
         self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
+        self._limit_adr_list = self._limit_adr.tolist()
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
         # (as Python floats too: joint_limit_margin runs at nearly every stretch of a flight, and numpy's
         # reductions of two-element arrays cost more than the stretch's other bookkeeping)
@@ -418,6 +419,14 @@ class Hummingbird:
         p, o, g, a = self._sensor_slices
         return Measurement(float(self.data.time), sd[p].copy(), sd[o].copy(), sd[g].copy(), sd[a].copy())
 
+    def readout(self) -> tuple:
+        """What :meth:`measure` reads, as plain floats: (t (s), position (3, m), quaternion (4), gyro (3, rad/s)),
+        the sequences as lists; for :meth:`flapsim.hover.control.Sensors.take`, which a runner calls thousands
+        of times a flight."""
+        sd = self.data.sensordata.tolist()
+        p, o, g, _ = self._sensor_slices
+        return float(self.data.time), sd[p], sd[o], sd[g]
+
     # -- derived -------------------------------------------------------------------
     def com(self) -> np.ndarray:
         return self.data.subtree_com[self.torso].copy()
@@ -430,7 +439,8 @@ class Hummingbird:
     def joint_limit_margin(self) -> float:
         """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
         (negative: beyond; NaN when a joint angle is NaN, as numpy's min would give)."""
-        q = self.data.qpos[self._limit_adr].tolist()
+        qpos = self.data.qpos.tolist()
+        q = [qpos[a] for a in self._limit_adr_list]
         if math.isnan(sum(q)):  # a NaN angle (a diverged state): Python's min would skip it depending on the order
             return math.nan
         return min(min(x - lo for x, lo in zip(q, self._limit_lo, strict=True)),
