@@ -88,16 +88,29 @@ def _parallel(steps: int, warm: int, n: int) -> float:
     return statistics.median(out)
 
 
-def _robot(kind: str):
-    """The robot (the default vehicle) for the native-step cases, flapping on its trim-like command."""
+#: (strips per wing, remembered strokes) of the native resolution cases besides the default (16, 10): what a
+#: coarser model saves per step, and what it changes (:func:`held_loads`, against :data:`REFERENCE_RESOLUTION`).
+RESOLUTIONS = ((16, 5), (8, 10), (8, 5))
+#: The finest resolution, the reference of the resolution cases' held-body loads (not timed).
+REFERENCE_RESOLUTION = (32, 20)
+#: The robot's command in every native case: near its hover trim (amplitude V, bias V).
+ROBOT_COMMAND = {"amplitude": 8.8, "bias": 0.03}
+
+
+def _robot(kind: str, strips: int | None = None, remembered: int | None = None):
+    """The robot (the default vehicle) for the native-step cases, flapping on its trim-like command; ``strips``
+    per wing and ``remembered`` strokes of wake (None: the model's, 16 and 10)."""
     import mujoco
 
+    from .aero import AeroConfig
     from .hover.drive import VoltageCommand, waveform
     from .hover.vehicle import Hummingbird
 
     aero = {"bare": "none", "fluid": "mujoco-fluid"}.get(kind, "flapsim")
-    v = Hummingbird("robot", aerodynamics=aero, engine="python" if kind in ("python", "bare", "fluid") else "native")
-    cmd = VoltageCommand(amplitude=8.8, bias=0.03)
+    cfg = None if remembered is None else AeroConfig(remembered_strokes=remembered)
+    v = Hummingbird("robot", aerodynamics=aero, engine="python" if kind in ("python", "bare", "fluid") else "native",
+                    strips=strips, config=cfg)
+    cmd = VoltageCommand(**ROBOT_COMMAND)
     v.reset(cmd, position=(0.0, 0.0, 1.0))
     if kind in ("bare", "fluid", "native_fixed"):  # fixed controls: MuJoCo's own loop with nothing of flapsim's
         v.data.ctrl[v._motors] = waveform(cmd, 0.0)
@@ -107,6 +120,23 @@ def _robot(kind: str):
             v.native.state(v.data)[S["drive"]] = 0.0
     mujoco.mj_forward(v.model, v.data)
     return v
+
+
+def held_loads(strips: int, remembered: int, *, settle: int = 30, beats: int = 30) -> tuple[float, float]:
+    """The robot's mean vertical aerodynamic force (N) and aerodynamic power (W, what the wings give the air)
+    over ``beats`` wingbeats at :data:`ROBOT_COMMAND`, its body held upright, after ``settle`` wingbeats (the
+    wake then holds every remembered stroke); ``strips`` per wing, ``remembered`` strokes of wake.  From the
+    native step's running sums (its vertical impulse and its work)."""
+    from .coupling.native import S
+
+    v = _robot("native", strips, remembered)
+    f = v.pattern.frequency
+    v.hold(settle, f)
+    st = v.native.state(v.data)
+    lift0, work0, t0 = st[S["lift_impulse"]], st[S["work"]], float(v.data.time)
+    v.hold(beats, f)
+    span = float(v.data.time) - t0
+    return float(st[S["lift_impulse"]] - lift0) / span, -float(st[S["work"]] - work0) / span
 
 
 def _time_native(v, steps: int) -> float:
@@ -237,6 +267,10 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
     rounds = 2 if quick else NATIVE_ROUNDS
     kinds = ("bare", "native", "native_fixed", "python", "fluid")
     cases = {k: _robot(k) for k in kinds}
+    resolutions = RESOLUTIONS[:1] if quick else RESOLUTIONS
+    for st, rs in resolutions:
+        cases[f"res{st}_{rs}"] = _robot("native", st, rs)
+    kinds = tuple(cases)
     warm = 4 * 147 if quick else 12 * 147  # strokes, so that the wake holds its remembered filaments
     say("native: warming up")
     for k, v in cases.items():
@@ -273,6 +307,21 @@ def measure_native(repeats: int = 9, steps: int = 2000, *, quick: bool = False, 
            "samples_us_per_step": {**{k: [x * us for x in v] for k, v in samples.items()},
                                    "drive": [x * us for x in drive]},
            "samples_threads": {str(nt): list(v) for nt, v in thr.items()}}
+    say("native: held-body loads by resolution")
+    beats = (2, 2) if quick else (30, 30)
+    ref_res = (16, 10) if quick else REFERENCE_RESOLUTION
+    ref = held_loads(*ref_res, settle=beats[0], beats=beats[1])
+    rows = []
+    for st, rs in ((16, 10), *resolutions):
+        lift, power = ref if (st, rs) == ref_res else held_loads(st, rs, settle=beats[0], beats=beats[1])
+        key = "native" if (st, rs) == (16, 10) else f"res{st}_{rs}"
+        rows.append({"strips": st, "remembered_strokes": rs, "us_per_step": med[key] * us,
+                     "ratio": out["native_ratio"] if key == "native" else paired_median(samples[key], samples["bare"]),
+                     "held_lift_n": lift, "held_power_w": power,
+                     "lift_change": lift / ref[0] - 1.0, "power_change": power / ref[1] - 1.0})
+    out["resolution"] = {"reference": {"strips": ref_res[0], "remembered_strokes": ref_res[1],
+                                       "held_lift_n": ref[0], "held_power_w": ref[1]},
+                         "settle_beats": beats[0], "beats": beats[1], "cases": rows}
     if not quick:
         say("native: flapsim hover (6 s, trim included, empty trim cache)")
         out["hover"] = _hover_wall(say)
@@ -347,6 +396,16 @@ def report_native(r: dict) -> str:
         f"  4 native robots of one model in threads: 1 thread {r['threads']['1']:.0f}, 2 threads "
         f"{r['threads']['2']:.0f} vehicle-steps/s (x{r['thread_speedup_2']:.2f}; {r['cores']} cores)",
     ]
+    res = r.get("resolution")
+    if res:
+        ref = res["reference"]
+        lines.append(f"  by resolution (native step; held-body mean lift and aerodynamic power over {res['beats']} "
+                     f"wingbeats against {ref['strips']} strips and {ref['remembered_strokes']} strokes: "
+                     f"{1e3 * ref['held_lift_n']:.2f} mN, {ref['held_power_w']:.3f} W):")
+        for c in res["cases"]:
+            lines.append(f"    {c['strips']:2d} strips, {c['remembered_strokes']:2d} remembered strokes: "
+                         f"{c['us_per_step']:6.1f} us/step  x{c['ratio']:.2f} bare   lift {100 * c['lift_change']:+.2f} %"
+                         f"  power {100 * c['power_change']:+.2f} %")
     if "hover" in r:
         h = r["hover"]
         lines.append(f"  flapsim hover ({h['sim_s']:.0f} s), in this process: {h['wall_s_trim_computed']:.1f} s wall "

@@ -45,6 +45,15 @@ def test_bench_quick_mode_runs_and_reports_every_figure():
     assert nat["thread_speedup_2"] == pytest.approx(statistics.median(b / a for a, b in zip(thr["1"], thr["2"])))
     assert set(nat["threads"]) == {"1", "2"}
     assert "hover" not in nat  # (the hover's wall times are not taken in quick mode)
+    res = nat["resolution"]  # quick: the default (16, 10), the reference there, and one coarser case
+    rows = {(c["strips"], c["remembered_strokes"]): c for c in res["cases"]}
+    assert set(rows) == {(16, 10), bench.RESOLUTIONS[0]}
+    assert rows[(16, 10)]["ratio"] == nat["native_ratio"] and rows[(16, 10)]["lift_change"] == 0.0
+    coarse = rows[bench.RESOLUTIONS[0]]
+    key = f"res{coarse['strips']}_{coarse['remembered_strokes']}"
+    assert coarse["ratio"] == pytest.approx(bench.paired_median(per[key], per["bare"]), rel=1e-12)
+    assert coarse["lift_change"] == pytest.approx(coarse["held_lift_n"] / res["reference"]["held_lift_n"] - 1, rel=1e-12)
+    assert res["reference"]["held_lift_n"] > 0 and res["reference"]["held_power_w"] > 0
 
 
 def test_paired_median_divides_each_repetition_by_its_own_bare_step():
@@ -55,3 +64,37 @@ def test_paired_median_divides_each_repetition_by_its_own_bare_step():
     assert statistics.median(case) / statistics.median(bare) == 4.0
     with pytest.raises(ValueError):
         bench.paired_median([1.0, 2.0], [1.0])  # (unpaired samples are an error, not a shorter median)
+
+
+def test_held_loads_are_the_wings_vertical_force_and_power_summed_step_by_step():
+    """held_loads reads the native step's running sums; the same held flight on the Python step, the wings'
+    wrench and velocities read from MuJoCo after each step (mj_objectVelocity), gives the same mean lift and
+    aerodynamic power."""
+    import mujoco
+    import numpy as np
+
+    from flapsim.hover.vehicle import flap_held
+
+    lift, power = bench.held_loads(16, 10, settle=2, beats=2)
+    v = bench._robot("python")
+    m, d = v.model, v.data
+    f, h = v.pattern.frequency, m.opt.timestep
+    per_beat = int(round(1 / f / h))
+    flap_held(v.step, d, 2 * per_beat)
+    bodies = [w.body for w in v.aero.wings]
+    sums = [0.0, 0.0]
+
+    def step():
+        v.step()
+        vel = np.zeros(6)
+        for b in bodies:
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, b, vel, 0)  # (angular, linear) at the COM
+            F = d.xfrc_applied[b]
+            sums[0] += F[2] * h
+            sums[1] -= (F[:3] @ vel[3:] + F[3:] @ vel[:3]) * h
+
+    flap_held(step, d, 2 * per_beat)
+    span = 2 * per_beat * h
+    assert lift == pytest.approx(sums[0] / span, rel=1e-9)
+    assert power == pytest.approx(sums[1] / span, rel=1e-9)
+    assert lift > 0.05 and power > 0.1  # (a hovering robot's: about its weight, 0.12 N, and 1 W)
