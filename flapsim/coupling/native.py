@@ -34,6 +34,7 @@ import ctypes
 import math
 import os
 import threading
+import weakref
 
 import mujoco
 import numba
@@ -69,6 +70,7 @@ ERR_KINEMATICS, ERR_LOADS, ERR_LAYOUT = fastpath.BAD_KINEMATICS, fastpath.BAD_LO
 ERR_STALE = 64
 #: The model's numeric was written by another version of this layout (a saved model not bound again).
 ERR_VERSION = 128
+_BADQACC, _ERROR = int(mujoco.mjtWarning.mjWARN_BADQACC), S["error"]
 DRIVE_NONE, DRIVE_VOLTAGE = 0.0, 1.0
 
 # the constants numeric: a header, then the layout table, stabiliser dofs and inertias, motor ids, constants
@@ -545,7 +547,8 @@ class NativeAerodynamics:
         self._psadr = int(model.plugin_stateadr[self._instance])
         self.nstate = nstate
         self.wings = self.reference.wings
-        self._badqacc: dict = {}
+        # per MjData (dropped with it): the views check() reads and the bad-acceleration warnings it has seen
+        self._badqacc: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     # -- the state of one MjData ------------------------------------------------------------------------
     def state(self, data: mujoco.MjData) -> np.ndarray:
@@ -603,17 +606,24 @@ class NativeAerodynamics:
 
     def check(self, data: mujoco.MjData) -> None:
         """Raise the error of the steps since the last check: a non-finite wing load or kinematics
-        (NonFiniteForceError), or MuJoCo's auto-reset after a bad acceleration (SimulationDivergedError)."""
+        (NonFiniteForceError), or MuJoCo's auto-reset after a bad acceleration (SimulationDivergedError).
+
+        Per-step runs (the trim's held flights, the orbit's settling flight) check after every step, so the
+        common case, nothing new, reads two numbers through views kept per MjData."""
+        seen = self._badqacc.get(data)
+        if seen is None:  # [the warning counters (a view), the plugin state (a view), BADQACC count seen]
+            seen = self._badqacc[data] = [data.warning.number, self.state(data), 0]
+        warn, st, count = seen
+        bad = int(warn[_BADQACC])
+        err = int(st[_ERROR])
+        if bad == count and not err:
+            return
         from .session import NonFiniteForceError, auto_reset
 
-        bad = int(data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-        key = data._address
-        diverged = auto_reset(bad, self._badqacc.get(key, 0), data.time, self.model.opt.timestep)
-        self._badqacc[key] = bad
+        diverged = auto_reset(bad, count, data.time, self.model.opt.timestep)
+        seen[2] = bad
         if diverged is not None:
             raise diverged
-        st = self.state(data)
-        err = int(st[S["error"]])
         if err & ERR_STALE:
             raise RuntimeError(
                 f"the state was changed after the mj_forward at t = {st[S['error_t']]:.6g} s that computed that "
