@@ -2,7 +2,9 @@
 
 First part (:func:`measure_native`): the robot, the default vehicle, on the native step, every case
 ``mj_step(m, d, nstep)`` in MuJoCo's own C loop against the bare step (no aerodynamics, fixed voltages) timed
-in the same repetition; threads; and the wall time of ``flapsim hover``.
+in the same repetition; the same at coarser resolutions (:data:`RESOLUTIONS`), with what each changes in the
+held body's mean lift and aerodynamic power (:func:`held_loads`); threads; and the wall time of
+``flapsim hover``.
 
 Second part (:func:`measure`): the idealised actuated vehicle, whose wingbeat pattern and servos run in
 Python, at 0.1 ms and 16 strips per wing, with the same Python drive in every case:
