@@ -54,6 +54,8 @@ def test_bench_quick_mode_runs_and_reports_every_figure():
     assert coarse["ratio"] == pytest.approx(bench.paired_median(per[key], per["bare"]), rel=1e-12)
     assert coarse["lift_change"] == pytest.approx(coarse["held_lift_n"] / res["reference"]["held_lift_n"] - 1, rel=1e-12)
     assert res["reference"]["held_lift_n"] > 0 and res["reference"]["held_power_w"] > 0
+    text = bench.report_native(nat)  # the printed report reads the same keys
+    assert "by resolution" in text and f"x{coarse['ratio']:.2f} bare" in text
 
 
 def test_paired_median_divides_each_repetition_by_its_own_bare_step():

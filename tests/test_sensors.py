@@ -202,21 +202,44 @@ def test_the_estimators_quaternion_arithmetic_is_mujocos():
     into MuJoCo each): its product and axis-angle quaternion against MuJoCo's own, on random rotations."""
     from flapsim.hover.control import _axis_angle, _axis_angle_quat, _normalised, _quat_mul
 
+    import platform
+
+    # MuJoCo's x86-64 build multiplies quaternions with AVX, in the order _quat_mul keeps: the same bits there
+    check = (np.testing.assert_array_equal if platform.machine().lower() in ("x86_64", "amd64")
+             else lambda got, ref: np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15))
     rng = np.random.default_rng(7)
     for _ in range(2000):
         a, b = rng.normal(size=4), rng.normal(size=4)
         a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
         ref = np.zeros(4)
         mujoco.mju_mulQuat(ref, a, b)
-        np.testing.assert_allclose(_quat_mul(tuple(a), tuple(b)), ref, rtol=0, atol=1e-15)
+        check(_quat_mul(tuple(a), tuple(b)), ref)
         v = rng.normal(size=3) * 10.0 ** rng.uniform(-7, 0)
         axis, angle = _axis_angle(*v)
         assert angle == pytest.approx(np.linalg.norm(v), rel=1e-15)
         ref = np.zeros(4)
         mujoco.mju_axisAngle2Quat(ref, v / np.linalg.norm(v), float(np.linalg.norm(v)))
-        np.testing.assert_allclose(_axis_angle_quat(axis, angle), ref, rtol=0, atol=1e-15)
+        check(_axis_angle_quat(axis, angle), ref)
         np.testing.assert_allclose(_normalised(tuple(3.0 * a)), a, rtol=0, atol=1e-15)
     assert _axis_angle_quat(*_axis_angle(0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
+    ref = np.zeros(4)  # a diverged gyro: NaN, as MuJoCo gives it (not Python's math domain error)
+    mujoco.mju_axisAngle2Quat(ref, np.array([np.nan] * 3), np.inf)
+    assert np.all(np.isnan(ref)) and np.all(np.isnan(_axis_angle_quat(*_axis_angle(np.inf, 0.0, 0.0))))
+
+
+def test_the_gyro_bias_is_read_when_sampled_and_cannot_change_behind_the_sensors_back():
+    bias = np.array([0.01, -0.02, 0.03])
+    s = Sensors.robot(seed=0, gyro_noise=0.0, gyro_bias=bias)
+    bias[:] = 0.0  # (the caller's array: the sensors keep their own copy)
+    m = Measurement(0.0, np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(s._sampled(m).gyro, [0.01, -0.02, 0.03])
+    with pytest.raises(ValueError):
+        s.gyro_bias[0] = 1.0  # read-only
+    s.gyro_bias = (0.5, 0.0, 0.0)  # a new bias: the next IMU sample has it
+    m = Measurement(0.001, np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(s._sampled(m).gyro, [0.5, 0.0, 0.0])
+    with pytest.raises(ValueError, match="gyro_bias"):
+        s.gyro_bias = (0.0, np.nan, 0.0)
 
 
 def test_a_vehicles_readout_is_its_measurement():

@@ -100,10 +100,7 @@ class Sensors:
             position_noise, attitude_noise, gyro_noise, delay)
         self.window = window
         self.mocap_rate_hz, self.imu_rate_hz, self.mocap_delay = mocap_rate_hz, imu_rate_hz, float(mocap_delay)
-        self.gyro_bias = np.asarray(gyro_bias, dtype=float)
-        if self.gyro_bias.shape != (3,) or not np.all(np.isfinite(self.gyro_bias)):
-            raise ValueError(f"sensors gyro_bias must be three finite rates, rad/s, got {gyro_bias!r}")
-        self.gyro_bias_values = tuple(self.gyro_bias.tolist())
+        self.gyro_bias = gyro_bias
         self.rng = np.random.default_rng(seed)
         self._win = collections.deque()
         self._sum = [0.0] * 10  # position 3, quaternion 4, gyro 3 (each sample times its steps)
@@ -119,6 +116,19 @@ class Sensors:
         self._q_est = None  # the attitude estimator's quaternion (gyro-propagated, mocap-corrected)
         self._q_hist = collections.deque()  # (time, estimate) over the mocap delay
         self._t_prev = None
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """The constant gyro bias, rad/s (3,): a read-only copy; assign a new one to change it."""
+        return self._gyro_bias
+
+    @gyro_bias.setter
+    def gyro_bias(self, value) -> None:
+        bias = np.array(value, dtype=float)
+        if bias.shape != (3,) or not np.all(np.isfinite(bias)):
+            raise ValueError(f"sensors gyro_bias must be three finite rates, rad/s, got {value!r}")
+        bias.setflags(write=False)
+        self._gyro_bias, self._bias = bias, tuple(bias.tolist())  # (the floats the IMU samples add)
 
     #: The Purdue robot's sensors as Flappy simulates them (purdue-biorobotics/flappy,
     #: flappy/envs/fwmav/sensor.py, sim_config.json): motion capture at 200 Hz, 30 ms late, noise 1e-4 m and
@@ -240,7 +250,7 @@ class Sensors:
             if taken:
                 if estimating:
                     self._propagate(t, quat_true)  # with the sample held until now
-                b = self.gyro_bias_values
+                b = self._bias
                 g = (gyro[0] + b[0], gyro[1] + b[1], gyro[2] + b[2])
                 if self.gyro_noise:
                     nx, ny, nz = rng.normal(0.0, self.gyro_noise, 3).tolist()
@@ -364,6 +374,8 @@ def _axis_angle_quat(axis, angle: float):
     ``mujoco.mju_axisAngle2Quat`` gives, to the bit, without a call into MuJoCo per IMU sample."""
     if angle == 0:
         return 1.0, 0.0, 0.0, 0.0
+    if math.isinf(angle):  # (math.sin raises where C's sin gives NaN: a diverged gyro, NaN as MuJoCo's)
+        return (math.nan,) * 4
     s = math.sin(angle * 0.5)
     return math.cos(angle * 0.5), axis[0] * s, axis[1] * s, axis[2] * s
 
