@@ -150,18 +150,25 @@ def test_the_robots_cascaded_integral_holds_a_steady_headwind():
 
 
 @pytest.mark.slow
-def test_the_robots_position_damping_rocks_a_randomised_robot_less_than_the_tunes():
-    """Randomised seed 8 rocks less with the robot's position damping (1.10, integral 0.20 Hz) than with the one the
-    tune found (1.63, integral 0.134 Hz), and stays inside the acceptance's 5 deg.  (Before the level trim it hovered
-    3.0 deg off the vertical, and the tune's damping took it past 5 deg: README, "Position damping".)"""
+def test_the_robots_position_damping_rocks_randomised_robots_less_than_the_tunes():
+    """Randomised seeds 0, 8 and 9 rock less, on the mean, with the robot's position damping (1.10, integral 0.20
+    Hz) than with the one the tune found (1.63, integral 0.134 Hz), and each stays inside the acceptance's 5 deg.
+    (Before the level trim seeds 8 and 9 hovered 3-4 deg off the vertical, and the tune's damping took them past
+    5 deg: README, "Position damping".)  The mean of three robots, not one robot's figure: a single seed's rocking
+    moves by up to a third with the machine's round-off (seed 8: 2.1 against 3.5 deg on one machine, 2.3 against
+    2.5 on another), the mean of the three by under a tenth."""
     g = HoverGains.for_variant("robot")
     assert (g.position_damping, g.position_integral_hz) == (1.10, 0.20)
-    sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=8, controller_kind="cascaded")
-    robot = sim.run(sc).summary
-    tuned = sim.run(dataclasses.replace(sc, gains={"position_damping": 1.631541,
-                                                   "position_integral_hz": 0.134327})).summary
-    # (measured over the 6 s, levelled: rocking 2.1 against 3.5 deg, max tilt 2.6 against 4.1 deg; before the
-    # level trim rocking 2.2 against 3.8, max tilt 4.4 against 6.7)
-    assert robot["max_rocking_deg"] < 2.8 < tuned["max_rocking_deg"], (robot["max_rocking_deg"],
-                                                                       tuned["max_rocking_deg"])
-    assert robot["max_tilt_deg"] < 5.0, robot["max_tilt_deg"]
+    robot, tuned = [], []
+    for seed in (0, 8, 9):
+        sc = dataclasses.replace(scenario_mod.load("hover"), randomize_vehicle=True, seed=seed,
+                                 controller_kind="cascaded")
+        r = sim.run(sc).summary
+        assert r["max_tilt_deg"] < 5.0, (seed, r["max_tilt_deg"])
+        robot.append(r["max_rocking_deg"])
+        tuned.append(sim.run(dataclasses.replace(sc, gains={"position_damping": 1.631541,
+                                                            "position_integral_hz": 0.134327})).summary[
+            "max_rocking_deg"])
+    # (measured over the 6 s, levelled, seeds 0, 8, 9: 2.4, 2.1, 2.0 against 2.3, 3.5, 3.2 deg on one machine, means
+    # 2.2 and 3.0; 2.1, 2.3, 1.9 against 3.0, 2.5, 3.2 on another, means 2.1 and 2.9)
+    assert np.mean(robot) < np.mean(tuned) - 0.4, (robot, tuned)
