@@ -267,3 +267,28 @@ def test_a_timestep_changed_after_binding_is_flown_as_the_python_step_flies_it(r
         mujoco.mj_step(hb.model, hb.data)
     assert d.time == pytest.approx(hb.data.time, abs=1e-12)
     assert np.max(np.abs(d.qpos - hb.data.qpos)) <= 1e-11
+
+
+def test_the_callbacks_load_from_the_disk_cache_and_a_moved_struct_gets_its_own():
+    """MuJoCo's callbacks are cached closures over the struct offsets (native._build): built again with the
+    same offsets they load from numba's disk cache; with one offset moved (a MuJoCo build whose mjData differs)
+    their cache key differs, so numba never serves them a callback compiled for the other layout."""
+    native.register()
+    again = native._build()
+    assert all(f.cache_hits == 1 for f in again.values()), {k: f.cache_hits for k, f in again.items()}
+    real = native._offsets_tuple()
+    moved = real[:native.O_TIME] + (real[native.O_TIME] + 8,) + real[native.O_TIME + 1:]
+    orig = native._offsets_tuple
+    try:
+        native._offsets_tuple = lambda: moved
+        fresh = native._build()  # (compiled once, about 8 s; cached under its own key afterwards)
+    finally:
+        native._offsets_tuple = orig
+
+    def key(f):  # numba's cache index key: the signature, the target, hashes of the bytecode and the cells
+        return f._cache._index_key(f._sig, f._targetdescr.target_context.codegen())
+
+    for name in ("nstate", "reset", "compute", "advance"):
+        assert fresh[name].__wrapped__.__closure__[0].cell_contents == moved
+        assert key(fresh[name]) != key(again[name]), name
+    assert key(fresh["init"]) == key(again["init"])  # (no cells: the same callback for any layout)

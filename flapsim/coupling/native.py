@@ -100,8 +100,8 @@ _registered = {}
 
 
 # ---- the callbacks --------------------------------------------------------------------------------------
-# The kernels are module-level and cached on disk (numba cache=True): only the five thin cfuncs that MuJoCo
-# calls are compiled per process (they close over the struct offsets, which the kernels take as ``O``).
+# The kernels are module-level and cached on disk (numba cache=True), and so are the five thin cfuncs that
+# MuJoCo calls (closures over the struct offsets, which the kernels take as ``O``: see _build).
 
 #: Positions in the offsets tuple O (see _offsets_tuple).
 (O_TIME, O_QACCW, O_PS, O_CTRL, O_QFRC, O_XFRC, O_XPOS, O_XMAT, O_XIPOS, O_SCOM, O_CVEL, O_QPOS, O_QVEL,
@@ -329,59 +329,36 @@ def _advance(m, d, instance, O):
             qvel[va + k] = st[P_HV + k]
 
 
-N_OFFSETS = 20
-
-
-# The entry points, cached on disk like the kernels; ``optr`` is the address of this process's offsets (int64).
-@numba.cfunc(types.int32(types.intp, types.int32, types.intp), nogil=True, cache=True)
-def _nstate_entry(m, instance, optr):
-    return _nstate(m, instance, numba.carray(_i64p(optr), N_OFFSETS))
-
-
-@numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
-def _reset_entry(m, state, data, instance, optr):
-    _reset(m, state, data, instance, numba.carray(_i64p(optr), N_OFFSETS))
-
-
-@numba.cfunc(types.void(types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
-def _compute_entry(m, d, instance, optr):
-    _step(m, d, instance, numba.carray(_i64p(optr), N_OFFSETS))
-
-
-@numba.cfunc(types.void(types.intp, types.intp, types.int32, types.intp), nogil=True, cache=True)
-def _advance_entry(m, d, instance, optr):
-    _advance(m, d, instance, numba.carray(_i64p(optr), N_OFFSETS))
-
-
 def _build():
-    """The callbacks MuJoCo calls: thin cfuncs (compiled per process, in milliseconds) that pass this process's
-    struct offsets to the cached entry points through a pointer call (so that no kernel is linked again)."""
-    offs = np.array(_offsets_tuple(), dtype=np.int64)
-    optr = offs.ctypes.data
-    nstate_c, reset_c, compute_c, advance_c = (f.ctypes for f in (_nstate_entry, _reset_entry, _compute_entry,
-                                                                  _advance_entry))
+    """The callbacks MuJoCo calls: thin cfuncs over the kernels, closures over the struct offsets ``O``.
 
-    @numba.cfunc(types.int32(types.intp, types.int32))
+    numba caches a closure under a key that hashes its cells' contents (numba.core.caching, ``_index_key``).
+    ``O`` is the same in every process of one MuJoCo build, so the callbacks load from the disk cache like the
+    kernels, and a MuJoCo whose structs moved gets callbacks of its own (a new key), not stale ones.  ``O``
+    is a tuple of ints, so its reads are constants in the compiled code."""
+    O = _offsets_tuple()
+
+    @numba.cfunc(types.int32(types.intp, types.int32), nogil=True, cache=True)
     def nstate(m, instance):
-        return nstate_c(m, instance, optr)
+        return _nstate(m, instance, O)
 
-    @numba.cfunc(types.int32(types.intp, types.intp, types.int32))
+    @numba.cfunc(types.int32(types.intp, types.intp, types.int32), nogil=True, cache=True)
     def init(m, d, instance):
         return 0
 
-    @numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32))
+    @numba.cfunc(types.void(types.intp, types.intp, types.intp, types.int32), nogil=True, cache=True)
     def reset(m, state, data, instance):
-        reset_c(m, state, data, instance, optr)
+        _reset(m, state, data, instance, O)
 
-    @numba.cfunc(types.void(types.intp, types.intp, types.int32, types.int32))
+    @numba.cfunc(types.void(types.intp, types.intp, types.int32, types.int32), nogil=True, cache=True)
     def compute(m, d, instance, capability):
-        compute_c(m, d, instance, optr)
+        _step(m, d, instance, O)
 
-    @numba.cfunc(types.void(types.intp, types.intp, types.int32))
+    @numba.cfunc(types.void(types.intp, types.intp, types.int32), nogil=True, cache=True)
     def advance(m, d, instance):
-        advance_c(m, d, instance, optr)
+        _advance(m, d, instance, O)
 
-    return {"nstate": nstate, "init": init, "reset": reset, "compute": compute, "advance": advance, "_offsets": offs}
+    return {"nstate": nstate, "init": init, "reset": reset, "compute": compute, "advance": advance}
 
 
 class _mjpPlugin(ctypes.Structure):
