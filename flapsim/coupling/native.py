@@ -334,8 +334,8 @@ def _build():
 
     numba caches a closure under a key that hashes its cells' contents (numba.core.caching, ``_index_key``).
     ``O`` is the same in every process of one MuJoCo build, so the callbacks load from the disk cache like the
-    kernels, and a MuJoCo whose structs moved gets callbacks of its own (a new key), not stale ones.  ``O``
-    is a tuple of ints, so its reads are constants in the compiled code."""
+    kernels, and a MuJoCo whose structs moved gets callbacks of its own (a new key), not stale ones.  The
+    kernels take ``O`` as a tuple of ints (a value, not a pointer into this process)."""
     O = _offsets_tuple()
 
     @numba.cfunc(types.int32(types.intp, types.int32), nogil=True, cache=True)
