@@ -296,9 +296,8 @@ class Sensors:
             elif dist > best:
                 break
         err = np.zeros(3)
-        inv = np.zeros(4)
-        mujoco.mju_negQuat(inv, np.array(then))
-        qe = np.array(_quat_mul(tuple(inv.tolist()), tuple(qm)))
+        inv = (then[0], -then[1], -then[2], -then[3])  # (the conjugate, as mju_negQuat: exact)
+        qe = np.array(_quat_mul(inv, tuple(qm)))
         mujoco.mju_quat2Vel(err, qe, 1.0)  # body-frame rotation from the estimate then to the sample
         k = self.ESTIMATOR_GAIN
         ex, ey, ez = err.tolist()

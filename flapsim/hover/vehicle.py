@@ -264,8 +264,7 @@ class Hummingbird:
         kinds = ("stroke", "pitch") if variant == "actuated" else ("stroke",)
         self._motors = np.array([m.actuator(f"motor_{side}").id for side in SIDES]) if self.servos is None else None
         limited = [m.joint(f"{kind}_{side}") for side in SIDES for kind in kinds]
-        self._limit_adr = np.array([int(j.qposadr[0]) for j in limited])
-        self._limit_adr_list = self._limit_adr.tolist()
+        self._limit_adr = [int(j.qposadr[0]) for j in limited]  # (a list: read per stretch from qpos.tolist())
         self._limit_rng = np.array([m.jnt_range[j.id] for j in limited])
         # (as Python floats too: joint_limit_margin runs at nearly every stretch of a flight, and numpy's
         # reductions of two-element arrays cost more than the stretch's other bookkeeping)
@@ -440,7 +439,7 @@ class Hummingbird:
         """Smallest distance of a driven wing joint (stroke; pitch when actuated) from its range limits, rad
         (negative: beyond; NaN when a joint angle is NaN, as numpy's min would give)."""
         qpos = self.data.qpos.tolist()
-        q = [qpos[a] for a in self._limit_adr_list]
+        q = [qpos[a] for a in self._limit_adr]
         if math.isnan(sum(q)):  # a NaN angle (a diverged state): Python's min would skip it depending on the order
             return math.nan
         return min(min(x - lo for x, lo in zip(q, self._limit_lo, strict=True)),
